@@ -22,6 +22,15 @@ class TrainConfig:
   checkpoint_every: int = 100_000  # steps between checkpoints (the most a kill can lose)
   keep_checkpoints: int = 2
   time_limit: float = 3.0  # s per episode
+  # Training-target distribution of the environment ('box' or 'joint', see arm_suite.reach).
+  target_distribution: str = 'box'
+  # Convergence (recorded by every run): greedy success >= converge_success on random training
+  # targets and on the fixed evaluation target, at converge_consecutive evaluations in a row.
+  converge_success: float = 0.95
+  converge_consecutive: int = 2
+  # If > 0, stop this many steps after convergence instead of at total_steps (off: the
+  # paper's fixed budget stays the default).
+  stop_after_converged: int = 0
 
   def __post_init__(self):
     for name in ('num_envs', 'total_steps', 'eval_every', 'eval_episodes', 'checkpoint_every',
@@ -29,6 +38,17 @@ class TrainConfig:
       value = getattr(self, name)
       if isinstance(value, bool) or int(value) != value or value <= 0:
         raise ValueError(f'TrainConfig.{name} must be a positive integer, got {value!r}')
+    if not 0 < self.converge_success <= 1:
+      raise ValueError(f'TrainConfig.converge_success must be in (0, 1], got '
+                       f'{self.converge_success!r}')
+    if int(self.converge_consecutive) != self.converge_consecutive or \
+        self.converge_consecutive < 1:
+      raise ValueError(f'TrainConfig.converge_consecutive must be an integer >= 1, got '
+                       f'{self.converge_consecutive!r}')
+    if int(self.stop_after_converged) != self.stop_after_converged or \
+        self.stop_after_converged < 0:
+      raise ValueError(f'TrainConfig.stop_after_converged must be an integer >= 0 (steps; 0 = '
+                       f'off), got {self.stop_after_converged!r}')
     if not self.time_limit > 0:
       raise ValueError(f'TrainConfig.time_limit must be > 0 s, got {self.time_limit!r}')
 

@@ -26,13 +26,14 @@ METRIC_KEYS = ('critic_loss', 'actor_loss', 'temperature', 'alpha_mean', 'alpha_
                'policy_std', 'q_mean')
 
 
-def env_seed(seed, index, evaluation=False):
+def env_seed(seed, index, for_evaluation=False):
   """Distinct, reproducible seeds for training and evaluation environments."""
-  return int(seed) * 10007 + (5003 if evaluation else 0) + index
+  return int(seed) * 10007 + (5003 if for_evaluation else 0) + index
 
 
-def make_envs(env_name, seed, count, time_limit, evaluation=False, **overrides):
-  return [arm_suite.load(env_name, seed=env_seed(seed, i, evaluation),
+def make_envs(env_name, seed, count, time_limit, for_evaluation=False, **overrides):
+  """`count` flat-observation environments; `overrides` go to `arm_suite.load`."""
+  return [arm_suite.load(env_name, seed=env_seed(seed, i, for_evaluation),
                          observation_mode='flat', time_limit=time_limit, **overrides)
           for i in range(count)]
 
@@ -46,7 +47,8 @@ class Trainer:
   def __init__(self, env_name, seed, config: TrainConfig):
     self.env_name, self.seed, self.config = env_name, int(seed), config
     mpo, w = config.mpo, config.num_envs
-    self.envs = make_envs(env_name, seed, w, config.time_limit)
+    self.envs = make_envs(env_name, seed, w, config.time_limit,
+                          target_distribution=config.target_distribution)
     self.obs_dim = arm_suite.POLICY_SIZE
     self.learner = init_learner(jax.random.PRNGKey(self.seed), self.obs_dim, ACTION_DIM, mpo)
     self._round = make_update_round(mpo)
@@ -157,16 +159,21 @@ class Trainer:
     return out
 
   # ------------------------------------------------------------------------ evaluation
-  def evaluate(self, num_episodes, envs=None):
-    """Greedy (policy mean, no DEP) episodes on random training targets.
+  def evaluate(self, num_episodes, envs=None, fixed_target=False):
+    """Greedy (policy mean, no DEP) episodes on random training targets, or on the paper's
+    fixed evaluation target if `fixed_target`.
 
     Returns dict(return, success (fraction), length (control steps)), means over episodes.
     """
     if envs is None:
-      if not hasattr(self, '_eval_envs'):
-        self._eval_envs = make_envs(self.env_name, self.seed, min(num_episodes, 10),
-                                    self.config.time_limit, evaluation=True)
-      envs = self._eval_envs
+      attribute = '_fixed_target_envs' if fixed_target else '_eval_envs'
+      if not hasattr(self, attribute):
+        overrides = (dict(evaluation=True) if fixed_target else
+                     dict(target_distribution=self.config.target_distribution))
+        setattr(self, attribute, make_envs(
+            self.env_name, self.seed + (7919 if fixed_target else 0), min(num_episodes, 10),
+            self.config.time_limit, for_evaluation=True, **overrides))
+      envs = getattr(self, attribute)
     results = run_greedy_episodes(envs, lambda obs: self.policy(obs, deterministic=True),
                                   num_episodes)
     returns, successes, lengths = (np.array(x, float) for x in zip(*results))

@@ -18,6 +18,14 @@ PRESETS = {
         mpo=MPOConfig(hidden_sizes=(128, 128), n_step=3, batch_iterations=5,
                       steps_before_batches=10_000, replay_size=300_000),
         total_steps=300_000, eval_every=20_000, eval_episodes=20, checkpoint_every=20_000),
+    # The study's budget (BUILD_NOTES.md, "Choosing the study preset"): the paper's DEP-only
+    # warm-up of 1e6 steps into a 1e6 replay, then quick's learner (128-128, n = 3, 0.1
+    # updates/step) until convergence or 4e6 steps.
+    'study': TrainConfig(
+        mpo=MPOConfig(hidden_sizes=(128, 128), n_step=3, batch_iterations=5,
+                      steps_before_batches=1_000_000, replay_size=1_000_000),
+        total_steps=4_000_000, eval_every=100_000, eval_episodes=20,
+        checkpoint_every=100_000),
     # Seconds, for tests: tiny networks, tiny budget.
     'tiny': TrainConfig(
         mpo=MPOConfig(hidden_sizes=(16, 16), batch_size=32, batch_iterations=2, num_samples=4,

@@ -27,6 +27,7 @@ _NAME = re.compile(r'^(?P<model>{})_(?P<requirement>{})_id(?P<id>\d+)$'.format(
     '|'.join(MODELS), '|'.join(sorted(REQUIREMENTS, key=len, reverse=True))))
 _TASK_OVERRIDES = ('position_tolerance', 'velocity_tolerance', 'acceleration_tolerance',
                    'evaluation', 'target_box', 'target_radius', 'min_target_distance',
+                   'target_distribution',
                    'noise_signal_dependent_std', 'noise_constant_std', 'reward_weights',
                    'observation_mode')
 _ENV_OVERRIDES = ('time_limit',)

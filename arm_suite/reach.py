@@ -32,6 +32,10 @@ EVALUATION_TARGET = (START_HAND[0] - 0.557, START_HAND[1] + 0.295, 0.0)
 TARGET_BOX = ((-0.25, 0.45), (0.45, 0.9))
 TARGET_RADIUS = (0.5, 0.95)
 MIN_TARGET_DISTANCE = 0.1
+# 'box': uniform in TARGET_BOX (lies wholly above the start hand: every target is a long reach).
+# 'joint': uniform in joint space over both joint ranges, i.e. the whole reachable workspace,
+# near-start targets included (BUILD_NOTES.md: measured effect on the hard cells).
+TARGET_DISTRIBUTIONS = ('box', 'joint')
 
 # Every per-control-step signal, in the order of the flat `signals` vector. The policy sees the
 # first block (the paper's observation list); the rest is for logging and analysis.
@@ -83,7 +87,7 @@ class ReachTask(composer.Task):
                index_of_difficulty=None, velocity_tolerance=VELOCITY_TOLERANCE,
                acceleration_tolerance=ACCELERATION_TOLERANCE, evaluation=False,
                target_box=TARGET_BOX, target_radius=TARGET_RADIUS,
-               min_target_distance=MIN_TARGET_DISTANCE,
+               min_target_distance=MIN_TARGET_DISTANCE, target_distribution='box',
                noise_signal_dependent_std=noise_lib.SIGNAL_DEPENDENT_STD,
                noise_constant_std=noise_lib.CONSTANT_STD,
                reward_weights=(rewards.C1, rewards.C2, rewards.C3, rewards.C4, rewards.C5),
@@ -93,6 +97,9 @@ class ReachTask(composer.Task):
       model: which of the paper's models: switches execution noise and r_optimal.
       position_tolerance: p_tol in m; or give index_of_difficulty (2-5) instead.
       evaluation: if True every episode uses the paper's fixed target (D = 0.63 m).
+      target_distribution: training targets 'box' (uniform in `target_box`) or 'joint'
+        (uniform in joint angles over the joint ranges); both keep `target_radius` (m from
+        the shoulder) and `min_target_distance` (m from the start hand).
       observation_mode: 'dict' enables one observable per signal (`OBSERVABLES`); 'flat'
         enables a single 'signals' vector (`SIGNAL_SIZES` order; `unflatten_signals` splits
         it), which is what training uses: composer's per-observable bookkeeping costs more
@@ -101,6 +108,7 @@ class ReachTask(composer.Task):
     _check_choice('requirement', requirement, rewards.REQUIREMENTS)
     _check_choice('model', model, MODELS)
     _check_choice('observation_mode', observation_mode, OBSERVATION_MODES)
+    _check_choice('target_distribution', target_distribution, TARGET_DISTRIBUTIONS)
     if (position_tolerance is None) == (index_of_difficulty is None):
       raise ValueError('give exactly one of position_tolerance (m) or index_of_difficulty '
                        f'{INDEX_OF_DIFFICULTY}')
@@ -127,6 +135,9 @@ class ReachTask(composer.Task):
     self._target_y = distributions.Uniform(*target_box[1])
     self._target_radius = target_radius
     self._min_target_distance = min_target_distance
+    self.target_distribution = target_distribution
+    joint_lo, joint_hi = np.deg2rad(arm_lib.JOINT_RANGE_DEG)
+    self._target_joint = distributions.Uniform(joint_lo, joint_hi)
 
     self._arm = arm_lib.Arm()
     self._target_site = self._arm.mjcf_model.worldbody.add(
@@ -163,9 +174,14 @@ class ReachTask(composer.Task):
     return self._goal.copy()
 
   def sample_target(self, random_state):
-    """A reachable training target (3,) in m, by rejection from `target_box`."""
+    """A reachable training target (3,) in m, by rejection from the target distribution."""
     for _ in range(10000):
-      x, y = self._target_x(random_state=random_state), self._target_y(random_state=random_state)
+      if self.target_distribution == 'joint':
+        x, y = arm_lib.hand_position_fk(self._target_joint(random_state=random_state),
+                                        self._target_joint(random_state=random_state))
+      else:
+        x, y = (self._target_x(random_state=random_state),
+                self._target_y(random_state=random_state))
       radius = np.hypot(x, y)
       far = np.hypot(x - START_HAND[0], y - START_HAND[1]) >= self._min_target_distance
       if self._target_radius[0] <= radius <= self._target_radius[1] and far and \
