@@ -1,11 +1,14 @@
 """Install the arm-reaching study: arm_suite (dm_control domain), agents (JAX MPO + DEP), analysis."""
+
 import setuptools
 
 setuptools.setup(
     name="arm-reaching-study",
     version="0.1.0",
-    description=("Which RL training choices make a 2-joint 6-muscle MuJoCo arm reach like a "
-                 "human: dm_control domain, JAX MPO+DEP learner, metrics and study runner."),
+    description=(
+        "Which RL training choices make a 2-joint 6-muscle MuJoCo arm reach like a "
+        "human: dm_control domain, JAX MPO+DEP learner, metrics and study runner."
+    ),
     packages=setuptools.find_packages(include=["arm_suite*", "agents*", "analysis*"]),
     package_data={"analysis": ["data/*.csv"]},
     python_requires=">=3.10",
@@ -25,7 +28,7 @@ setuptools.setup(
     ],
     extras_require={
         "ray": ["ray[default]>=2.9"],
-        "test": ["pytest", "ray[default]>=2.9"],
+        "test": ["pytest", "ray[default]>=2.9", "ruff>=0.6"],
     },
     entry_points={
         "console_scripts": [

@@ -44,6 +44,7 @@ its output is used.
 DEP output is in ``[-1, 1]`` (agent space); map it to muscle commands with
 ``agents.to_env_action`` like a policy action.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -95,40 +96,52 @@ class DEPConfig:
     def __post_init__(self):
         def positive(name):
             value = getattr(self, name)
-            if not (isinstance(value, (int, float, np.number)) and math.isfinite(value)
-                    and value > 0):
+            if not (
+                isinstance(value, (int, float, np.number)) and math.isfinite(value) and value > 0
+            ):
                 raise ValueError(f"DEPConfig.{name} must be a finite number > 0, got {value!r}")
 
         positive("kappa")
         positive("input_range_eps")
         if not (_is_int(self.tau) and self.tau >= 3):
-            raise ValueError(f"DEPConfig.tau must be an integer >= 3 (C sums lags 2..tau-1), "
-                             f"got {self.tau!r}")
+            raise ValueError(
+                f"DEPConfig.tau must be an integer >= 3 (C sums lags 2..tau-1), got {self.tau!r}"
+            )
         if not (_is_int(self.time_dist) and self.time_dist >= 0):
-            raise ValueError(f"DEPConfig.time_dist must be an integer >= 0, "
-                             f"got {self.time_dist!r}")
+            raise ValueError(f"DEPConfig.time_dist must be an integer >= 0, got {self.time_dist!r}")
         if not (_is_int(self.buffer_size) and self.buffer_size >= self.tau + self.time_dist):
-            raise ValueError(f"DEPConfig.buffer_size must be an integer >= tau + time_dist = "
-                             f"{self.tau + self.time_dist}, got {self.buffer_size!r}")
-        if not (isinstance(self.s4avg, (int, float, np.number)) and math.isfinite(self.s4avg)
-                and self.s4avg >= 1):
-            raise ValueError(f"DEPConfig.s4avg must be a finite number >= 1 (1 = no "
-                             f"smoothing), got {self.s4avg!r}")
+            raise ValueError(
+                f"DEPConfig.buffer_size must be an integer >= tau + time_dist = "
+                f"{self.tau + self.time_dist}, got {self.buffer_size!r}"
+            )
+        if not (
+            isinstance(self.s4avg, (int, float, np.number))
+            and math.isfinite(self.s4avg)
+            and self.s4avg >= 1
+        ):
+            raise ValueError(
+                f"DEPConfig.s4avg must be a finite number >= 1 (1 = no "
+                f"smoothing), got {self.s4avg!r}"
+            )
         for name in ("bias_rate", "force_scale"):
             value = getattr(self, name)
-            if not (isinstance(value, (int, float, np.number)) and math.isfinite(value)
-                    and value >= 0):
-                raise ValueError(f"DEPConfig.{name} must be a finite number >= 0, "
-                                 f"got {value!r}")
+            if not (
+                isinstance(value, (int, float, np.number)) and math.isfinite(value) and value >= 0
+            ):
+                raise ValueError(f"DEPConfig.{name} must be a finite number >= 0, got {value!r}")
         if self.normalization not in _NORMALIZATIONS:
-            raise ValueError(f"DEPConfig.normalization must be one of {_NORMALIZATIONS}, "
-                             f"got {self.normalization!r}")
+            raise ValueError(
+                f"DEPConfig.normalization must be one of {_NORMALIZATIONS}, "
+                f"got {self.normalization!r}"
+            )
         p = self.intervention_proba
         if not (isinstance(p, (int, float, np.number)) and 0.0 <= p <= 1.0):
             raise ValueError(f"DEPConfig.intervention_proba must be in [0, 1], got {p!r}")
         if not (_is_int(self.intervention_length) and self.intervention_length >= 1):
-            raise ValueError(f"DEPConfig.intervention_length must be an integer >= 1, "
-                             f"got {self.intervention_length!r}")
+            raise ValueError(
+                f"DEPConfig.intervention_length must be an integer >= 1, "
+                f"got {self.intervention_length!r}"
+            )
 
 
 class DEP:
@@ -138,8 +151,19 @@ class DEP:
     :meth:`state_dict` (numpy arrays, float64 internally).
     """
 
-    _STATE_KEYS = ("C", "C_norm", "bias", "smoothed", "inputs", "outputs", "length_min",
-                   "length_max", "force_min", "force_max", "step_count")
+    _STATE_KEYS = (
+        "C",
+        "C_norm",
+        "bias",
+        "smoothed",
+        "inputs",
+        "outputs",
+        "length_min",
+        "length_max",
+        "force_min",
+        "force_max",
+        "step_count",
+    )
 
     def __init__(self, config: DEPConfig = DEPConfig(), num_envs: int = 1, num_inputs: int = 6):
         if not isinstance(config, DEPConfig):
@@ -179,14 +203,17 @@ class DEP:
         if self.config.force_scale > 0:
             self._update_range(forces, self.force_min, self.force_max)
             x = x + self.config.force_scale * (
-                (forces - self.force_min) / (self.force_max - self.force_min + eps))
+                (forces - self.force_min) / (self.force_max - self.force_min + eps)
+            )
         return x
 
     def _check(self, name, array):
         array = np.asarray(array, dtype=np.float64)
         if array.shape != (self.num_envs, self.num_inputs):
-            raise ValueError(f"{name} must have shape (num_envs, num_inputs) = "
-                             f"{(self.num_envs, self.num_inputs)}, got {array.shape}")
+            raise ValueError(
+                f"{name} must have shape (num_envs, num_inputs) = "
+                f"{(self.num_envs, self.num_inputs)}, got {array.shape}"
+            )
         return array
 
     # ------------------------------------------------------------------- step
@@ -196,8 +223,10 @@ class DEP:
         lengths = self._check("lengths", lengths)
         if cfg.force_scale > 0:
             if forces is None:
-                raise ValueError("DEPConfig.force_scale > 0 needs forces (W, n); pass forces "
-                                 "or set force_scale=0")
+                raise ValueError(
+                    "DEPConfig.force_scale > 0 needs forces (W, n); pass forces "
+                    "or set force_scale=0"
+                )
             forces = self._check("forces", forces)
         t = self.step_count
         size = cfg.buffer_size
@@ -217,7 +246,7 @@ class DEP:
         q = np.matmul(self.C_norm, self.smoothed[:, :, None])[:, :, 0]
         q_len = np.sqrt(np.square(q).sum(axis=-1, keepdims=True))
         q_unit = np.divide(q, q_len, out=np.zeros_like(q), where=q_len > 0)
-        y = np.tanh(cfg.kappa * q_unit + self.bias)   # |tanh| <= 1 already (DEP-RL clips too)
+        y = np.tanh(cfg.kappa * q_unit + self.bias)  # |tanh| <= 1 already (DEP-RL clips too)
         self.outputs[:, t % size] = y
         self.step_count = t + 1
         return y.astype(np.float32)
@@ -225,14 +254,14 @@ class DEP:
     def _learn(self, t):
         cfg = self.config
         size, td = cfg.buffer_size, cfg.time_dist
-        stop = min(t - td, cfg.tau)            # lags j = 2 .. stop-1, as in DEP-RL
+        stop = min(t - td, cfg.tau)  # lags j = 2 .. stop-1, as in DEP-RL
         if stop > 2:
             # One gather of the inputs s_k, k = t-stop+1-td .. t-1, then velocities
             # D_k = s_k - s_{k-1}: chi_j = D_{t-j+1} and v_j = D_{t-j+1-td}.
             window = self.inputs[:, np.arange(t - stop + 1 - td, t) % size]
-            vel = np.diff(window, axis=1)                                   # (W, stop-2+td, n)
+            vel = np.diff(window, axis=1)  # (W, stop-2+td, n)
             chi, v = vel[:, td:], vel[:, : stop - 2]
-            self.C = -np.matmul(chi.transpose(0, 2, 1), v)                  # M = -I
+            self.C = -np.matmul(chi.transpose(0, 2, 1), v)  # M = -I
         else:
             self.C = np.zeros_like(self.C)
         if cfg.normalization == "rows":
@@ -267,9 +296,11 @@ class DEP:
             value = np.asarray(state[key], dtype=np.float64)
             expected = getattr(self, key).shape
             if value.shape != expected:
-                raise ValueError(f"DEP state {key!r} has shape {value.shape}, this controller "
-                                 f"(num_envs={self.num_envs}, num_inputs={self.num_inputs}, "
-                                 f"buffer_size={self.config.buffer_size}) needs {expected}")
+                raise ValueError(
+                    f"DEP state {key!r} has shape {value.shape}, this controller "
+                    f"(num_envs={self.num_envs}, num_inputs={self.num_inputs}, "
+                    f"buffer_size={self.config.buffer_size}) needs {expected}"
+                )
             setattr(self, key, value.copy())
         self.step_count = int(state["step_count"])
 
@@ -291,13 +322,19 @@ class DEPSchedule:
       switching state is left untouched (DEP-RL's greedy episodes).
     """
 
-    def __init__(self, config: DEPConfig, steps_before_batches: int,
-                 rng: np.random.Generator | None = None, num_envs: int = 1):
+    def __init__(
+        self,
+        config: DEPConfig,
+        steps_before_batches: int,
+        rng: np.random.Generator | None = None,
+        num_envs: int = 1,
+    ):
         if not isinstance(config, DEPConfig):
             raise TypeError(f"config must be a DEPConfig, got {type(config).__name__}")
         if not (_is_int(steps_before_batches) and steps_before_batches >= 0):
-            raise ValueError(f"steps_before_batches must be an integer >= 0, "
-                             f"got {steps_before_batches!r}")
+            raise ValueError(
+                f"steps_before_batches must be an integer >= 0, got {steps_before_batches!r}"
+            )
         if not (_is_int(num_envs) and num_envs >= 1):
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
         self.config = config
@@ -327,6 +364,7 @@ class DEPSchedule:
     def load_state_dict(self, state: Mapping[str, np.ndarray]) -> None:
         value = np.asarray(state["since_switch"], dtype=np.int64)
         if value.shape != (self.num_envs,):
-            raise ValueError(f"since_switch has shape {value.shape}, this schedule needs "
-                             f"({self.num_envs},)")
+            raise ValueError(
+                f"since_switch has shape {value.shape}, this schedule needs ({self.num_envs},)"
+            )
         self.since_switch = value.copy()

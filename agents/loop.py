@@ -22,236 +22,295 @@ from agents.mpo.normalizer import MeanStd
 from agents.replay import Replay
 
 ACTION_DIM = len(arm_suite.MUSCLES)
-METRIC_KEYS = ('critic_loss', 'actor_loss', 'temperature', 'alpha_mean', 'alpha_std',
-               'policy_std', 'q_mean')
+METRIC_KEYS = (
+    "critic_loss",
+    "actor_loss",
+    "temperature",
+    "alpha_mean",
+    "alpha_std",
+    "policy_std",
+    "q_mean",
+)
 
 
 def env_seed(seed, index, for_evaluation=False):
-  """Distinct, reproducible seeds for training and evaluation environments."""
-  return int(seed) * 10007 + (5003 if for_evaluation else 0) + index
+    """Distinct, reproducible seeds for training and evaluation environments."""
+    return int(seed) * 10007 + (5003 if for_evaluation else 0) + index
 
 
 def make_envs(env_name, seed, count, time_limit, for_evaluation=False, **overrides):
-  """`count` flat-observation environments; `overrides` go to `arm_suite.load`."""
-  return [arm_suite.load(env_name, seed=env_seed(seed, i, for_evaluation),
-                         observation_mode='flat', time_limit=time_limit, **overrides)
-          for i in range(count)]
+    """`count` flat-observation environments; `overrides` go to `arm_suite.load`."""
+    return [
+        arm_suite.load(
+            env_name,
+            seed=env_seed(seed, i, for_evaluation),
+            observation_mode="flat",
+            time_limit=time_limit,
+            **overrides,
+        )
+        for i in range(count)
+    ]
 
 
 class Trainer:
-  """One agent's training state and its lockstep step.
+    """One agent's training state and its lockstep step.
 
-  Attributes: steps (env steps over all W envs), updates (gradient steps), episodes.
-  """
-
-  def __init__(self, env_name, seed, config: TrainConfig):
-    self.env_name, self.seed, self.config = env_name, int(seed), config
-    mpo, w = config.mpo, config.num_envs
-    self.envs = make_envs(env_name, seed, w, config.time_limit,
-                          target_distribution=config.target_distribution)
-    self.obs_dim = arm_suite.POLICY_SIZE
-    self.learner = init_learner(jax.random.PRNGKey(self.seed), self.obs_dim, ACTION_DIM, mpo)
-    self._round = make_update_round(mpo)
-    self.normalizer = MeanStd(self.obs_dim, mpo.obs_std_floor)
-    self.replay = Replay(capacity=mpo.replay_size, n_step=mpo.n_step, discount=mpo.discount,
-                         obs_dim=self.obs_dim, act_dim=ACTION_DIM, num_envs=w, seed=self.seed)
-    self.rng = np.random.default_rng(self.seed)
-    self.dep = DEP(config.dep, num_envs=w, num_inputs=ACTION_DIM)
-    self.schedule = DEPSchedule(config.dep, mpo.steps_before_batches, rng=self.rng, num_envs=w)
-    self.steps = self.updates = self.episodes = self.last_update_step = 0
-    self.metrics = {}
-    self.timers = dict(learner=0.0, acting=0.0, simulation=0.0)
-    self._actor = acting.numpy_actor_params(self.learner)
-    self._reset_all()
-    self._finished = []  # (return, success, length) of training episodes since the last drain
-
-  # ----------------------------------------------------------------------------- acting
-  def _reset_all(self):
-    signals = np.stack([env.reset().observation['signals'] for env in self.envs])
-    self._signals = signals
-    self._ep_return = np.zeros(len(self.envs))
-    self._ep_length = np.zeros(len(self.envs), int)
-
-  def policy(self, obs, deterministic):
-    """Actions in [-1, 1] for obs (N, obs_dim) from the current actor (numpy)."""
-    mean, std = acting.policy_mean_std(self._actor, self.normalizer.mean, self.normalizer.std,
-                                       obs, self.config.mpo.std_min, self.config.mpo.std_max)
-    return mean if deterministic else acting.sample(mean, std, self.rng)
-
-  def _act(self, obs, lengths):
-    w = len(self.envs)
-    if self.config.use_dep:
-      dep_actions = self.dep.step(lengths)  # stepped every step so its buffers see the path
-      use_dep = self.schedule.step(self.steps)
-    else:
-      dep_actions = None
-      use_dep = np.zeros(w, bool)
-    warmup = self.steps < self.config.mpo.steps_before_batches
-    if use_dep.all():
-      return dep_actions
-    if warmup and not self.config.use_dep:
-      return self.rng.uniform(-1, 1, (w, ACTION_DIM)).astype(np.float32)  # Tonic's warm-up
-    actions = self.policy(obs, deterministic=False)
-    if use_dep.any():
-      actions = np.where(use_dep[:, None], dep_actions, actions)
-    return actions
-
-  def step(self):
-    """One lockstep iteration: W env steps, replay insertion, and an update round if due."""
-    t0 = time.perf_counter()
-    obs = self._signals[:, :arm_suite.POLICY_SIZE].astype(np.float32)
-    lengths = self._signals[:, arm_suite.SIGNAL_SLICES['muscle_length']]
-    actions = self._act(obs, lengths)
-    commands = to_env_action(actions)
-    t1 = time.perf_counter()
-    w = len(self.envs)
-    next_signals = np.empty_like(self._signals)
-    rewards, terminated, last = np.zeros(w), np.zeros(w, bool), np.zeros(w, bool)
-    reset_signals = {}
-    for i, env in enumerate(self.envs):
-      ts = env.step(commands[i])
-      next_signals[i] = ts.observation['signals']
-      rewards[i] = ts.reward
-      if ts.last():
-        last[i], terminated[i] = True, ts.discount == 0.0
-        reset_signals[i] = env.reset().observation['signals']
-    t2 = time.perf_counter()
-    next_obs = next_signals[:, :arm_suite.POLICY_SIZE].astype(np.float32)
-    self.replay.add(obs, actions, rewards, next_obs, terminated, last & ~terminated)
-    self.normalizer.record(obs)
-    self._ep_return += rewards
-    self._ep_length += 1
-    for i, signals in reset_signals.items():
-      self._finished.append((self._ep_return[i], bool(terminated[i]), int(self._ep_length[i])))
-      self._ep_return[i], self._ep_length[i] = 0.0, 0
-      next_signals[i] = signals
-    self.episodes += len(reset_signals)
-    self._signals = next_signals
-    self.steps += w
-    self.timers['acting'] += (t1 - t0) + (time.perf_counter() - t2)
-    self.timers['simulation'] += t2 - t1
-    mpo = self.config.mpo
-    if (self.steps >= mpo.steps_before_batches and
-        self.steps - self.last_update_step >= mpo.steps_between_batches and
-        self.replay.num_sampleable() >= mpo.batch_size):
-      self.update()
-
-  # ---------------------------------------------------------------------------- learning
-  def update(self):
-    """One round of `batch_iterations` gradient steps, then a fresh numpy actor."""
-    t0 = time.perf_counter()
-    mpo = self.config.mpo
-    batches = self.replay.sample_many(mpo.batch_iterations, mpo.batch_size)
-    self.learner, metrics = self._round(self.learner, batches)
-    # Tonic refreshes the observation statistics after each round: the round just run used
-    # the previous ones, and the next round and the actor see the new ones.
-    self.normalizer.update()
-    self.learner = set_normalizer(self.learner, self.normalizer.mean, self.normalizer.std)
-    self._actor = acting.numpy_actor_params(self.learner)  # waits for the round to finish
-    self.metrics = {k: float(v) for k, v in jax.device_get(metrics).items()}
-    self.updates += mpo.batch_iterations
-    self.last_update_step = self.steps
-    self.timers['learner'] += time.perf_counter() - t0
-
-  def drain_episodes(self):
-    """Training episodes (return, success, length) finished since the last call."""
-    out, self._finished = self._finished, []
-    return out
-
-  # ------------------------------------------------------------------------ evaluation
-  def evaluate(self, num_episodes, envs=None, fixed_target=False):
-    """Greedy (policy mean, no DEP) episodes on random training targets, or on the paper's
-    fixed evaluation target if `fixed_target`.
-
-    Returns dict(return, success (fraction), length (control steps)), means over episodes.
+    Attributes: steps (env steps over all W envs), updates (gradient steps), episodes.
     """
-    if envs is None:
-      attribute = '_fixed_target_envs' if fixed_target else '_eval_envs'
-      if not hasattr(self, attribute):
-        overrides = (dict(evaluation=True) if fixed_target else
-                     dict(target_distribution=self.config.target_distribution))
-        setattr(self, attribute, make_envs(
-            self.env_name, self.seed + (7919 if fixed_target else 0), min(num_episodes, 10),
-            self.config.time_limit, for_evaluation=True, **overrides))
-      envs = getattr(self, attribute)
-    results = run_greedy_episodes(envs, lambda obs: self.policy(obs, deterministic=True),
-                                  num_episodes)
-    returns, successes, lengths = (np.array(x, float) for x in zip(*results))
-    return {'return': returns.mean(), 'success': successes.mean(), 'length': lengths.mean()}
 
-  # ------------------------------------------------------------------------ checkpoints
-  def state_arrays(self):
-    """Everything needed to resume, as {name: ndarray} (environments restart episodes)."""
-    arrays = ckpt.tree_to_arrays('learner', self.learner)
-    for name, part in (('normalizer', self.normalizer), ('replay', self.replay),
-                       ('dep', self.dep), ('schedule', self.schedule)):
-      arrays.update({f'{name}/{k}': np.asarray(v) for k, v in part.state_dict().items()})
-    return arrays
+    def __init__(self, env_name, seed, config: TrainConfig):
+        self.env_name, self.seed, self.config = env_name, int(seed), config
+        mpo, w = config.mpo, config.num_envs
+        self.envs = make_envs(
+            env_name, seed, w, config.time_limit, target_distribution=config.target_distribution
+        )
+        self.obs_dim = arm_suite.POLICY_SIZE
+        self.learner = init_learner(jax.random.PRNGKey(self.seed), self.obs_dim, ACTION_DIM, mpo)
+        self._round = make_update_round(mpo)
+        self.normalizer = MeanStd(self.obs_dim, mpo.obs_std_floor)
+        self.replay = Replay(
+            capacity=mpo.replay_size,
+            n_step=mpo.n_step,
+            discount=mpo.discount,
+            obs_dim=self.obs_dim,
+            act_dim=ACTION_DIM,
+            num_envs=w,
+            seed=self.seed,
+        )
+        self.rng = np.random.default_rng(self.seed)
+        self.dep = DEP(config.dep, num_envs=w, num_inputs=ACTION_DIM)
+        self.schedule = DEPSchedule(config.dep, mpo.steps_before_batches, rng=self.rng, num_envs=w)
+        self.steps = self.updates = self.episodes = self.last_update_step = 0
+        self.metrics = {}
+        self.timers = dict(learner=0.0, acting=0.0, simulation=0.0)
+        self._actor = acting.numpy_actor_params(self.learner)
+        self._reset_all()
+        self._finished = []  # (return, success, length) of training episodes since the last drain
 
-  def state_meta(self):
-    return dict(steps=self.steps, updates=self.updates, episodes=self.episodes,
-                last_update_step=self.last_update_step, timers=self.timers,
-                rng=self.rng.bit_generator.state,
-                env_random_states=[_random_state_to_json(e.random_state) for e in self.envs])
+    # ----------------------------------------------------------------------------- acting
+    def _reset_all(self):
+        signals = np.stack([env.reset().observation["signals"] for env in self.envs])
+        self._signals = signals
+        self._ep_return = np.zeros(len(self.envs))
+        self._ep_length = np.zeros(len(self.envs), int)
 
-  def load_state(self, arrays, meta):
-    """Restores a checkpoint written by `state_arrays`/`state_meta` of the same config."""
-    self.learner = ckpt.arrays_to_tree('learner', arrays, self.learner)
-    for name, part in (('normalizer', self.normalizer), ('replay', self.replay),
-                       ('dep', self.dep), ('schedule', self.schedule)):
-      prefix = f'{name}/'
-      part.load_state_dict({k[len(prefix):]: v for k, v in arrays.items()
-                            if k.startswith(prefix)})
-    for key in ('steps', 'updates', 'episodes', 'last_update_step'):
-      setattr(self, key, int(meta[key]))
-    self.timers = dict(meta['timers'])
-    self.rng.bit_generator.state = meta['rng']
-    for env, state in zip(self.envs, meta['env_random_states']):
-      env.random_state.set_state(_random_state_from_json(state))
-    self._actor = acting.numpy_actor_params(self.learner)
-    self._reset_all()
+    def policy(self, obs, deterministic):
+        """Actions in [-1, 1] for obs (N, obs_dim) from the current actor (numpy)."""
+        mean, std = acting.policy_mean_std(
+            self._actor,
+            self.normalizer.mean,
+            self.normalizer.std,
+            obs,
+            self.config.mpo.std_min,
+            self.config.mpo.std_max,
+        )
+        return mean if deterministic else acting.sample(mean, std, self.rng)
+
+    def _act(self, obs, lengths):
+        w = len(self.envs)
+        if self.config.use_dep:
+            dep_actions = self.dep.step(lengths)  # stepped every step so its buffers see the path
+            use_dep = self.schedule.step(self.steps)
+        else:
+            dep_actions = None
+            use_dep = np.zeros(w, bool)
+        warmup = self.steps < self.config.mpo.steps_before_batches
+        if use_dep.all():
+            return dep_actions
+        if warmup and not self.config.use_dep:
+            return self.rng.uniform(-1, 1, (w, ACTION_DIM)).astype(np.float32)  # Tonic's warm-up
+        actions = self.policy(obs, deterministic=False)
+        if use_dep.any():
+            actions = np.where(use_dep[:, None], dep_actions, actions)
+        return actions
+
+    def step(self):
+        """One lockstep iteration: W env steps, replay insertion, and an update round if due."""
+        t0 = time.perf_counter()
+        obs = self._signals[:, : arm_suite.POLICY_SIZE].astype(np.float32)
+        lengths = self._signals[:, arm_suite.SIGNAL_SLICES["muscle_length"]]
+        actions = self._act(obs, lengths)
+        commands = to_env_action(actions)
+        t1 = time.perf_counter()
+        w = len(self.envs)
+        next_signals = np.empty_like(self._signals)
+        rewards, terminated, last = np.zeros(w), np.zeros(w, bool), np.zeros(w, bool)
+        reset_signals = {}
+        for i, env in enumerate(self.envs):
+            ts = env.step(commands[i])
+            next_signals[i] = ts.observation["signals"]
+            rewards[i] = ts.reward
+            if ts.last():
+                last[i], terminated[i] = True, ts.discount == 0.0
+                reset_signals[i] = env.reset().observation["signals"]
+        t2 = time.perf_counter()
+        next_obs = next_signals[:, : arm_suite.POLICY_SIZE].astype(np.float32)
+        self.replay.add(obs, actions, rewards, next_obs, terminated, last & ~terminated)
+        self.normalizer.record(obs)
+        self._ep_return += rewards
+        self._ep_length += 1
+        for i, signals in reset_signals.items():
+            self._finished.append(
+                (self._ep_return[i], bool(terminated[i]), int(self._ep_length[i]))
+            )
+            self._ep_return[i], self._ep_length[i] = 0.0, 0
+            next_signals[i] = signals
+        self.episodes += len(reset_signals)
+        self._signals = next_signals
+        self.steps += w
+        self.timers["acting"] += (t1 - t0) + (time.perf_counter() - t2)
+        self.timers["simulation"] += t2 - t1
+        mpo = self.config.mpo
+        if (
+            self.steps >= mpo.steps_before_batches
+            and self.steps - self.last_update_step >= mpo.steps_between_batches
+            and self.replay.num_sampleable() >= mpo.batch_size
+        ):
+            self.update()
+
+    # ---------------------------------------------------------------------------- learning
+    def update(self):
+        """One round of `batch_iterations` gradient steps, then a fresh numpy actor."""
+        t0 = time.perf_counter()
+        mpo = self.config.mpo
+        batches = self.replay.sample_many(mpo.batch_iterations, mpo.batch_size)
+        self.learner, metrics = self._round(self.learner, batches)
+        # Tonic refreshes the observation statistics after each round: the round just run used
+        # the previous ones, and the next round and the actor see the new ones.
+        self.normalizer.update()
+        self.learner = set_normalizer(self.learner, self.normalizer.mean, self.normalizer.std)
+        self._actor = acting.numpy_actor_params(self.learner)  # waits for the round to finish
+        self.metrics = {k: float(v) for k, v in jax.device_get(metrics).items()}
+        self.updates += mpo.batch_iterations
+        self.last_update_step = self.steps
+        self.timers["learner"] += time.perf_counter() - t0
+
+    def drain_episodes(self):
+        """Training episodes (return, success, length) finished since the last call."""
+        out, self._finished = self._finished, []
+        return out
+
+    # ------------------------------------------------------------------------ evaluation
+    def evaluate(self, num_episodes, envs=None, fixed_target=False):
+        """Greedy (policy mean, no DEP) episodes on random training targets, or on the paper's
+        fixed evaluation target if `fixed_target`.
+
+        Returns dict(return, success (fraction), length (control steps)), means over episodes.
+        """
+        if envs is None:
+            attribute = "_fixed_target_envs" if fixed_target else "_eval_envs"
+            if not hasattr(self, attribute):
+                overrides = (
+                    dict(evaluation=True)
+                    if fixed_target
+                    else dict(target_distribution=self.config.target_distribution)
+                )
+                setattr(
+                    self,
+                    attribute,
+                    make_envs(
+                        self.env_name,
+                        self.seed + (7919 if fixed_target else 0),
+                        min(num_episodes, 10),
+                        self.config.time_limit,
+                        for_evaluation=True,
+                        **overrides,
+                    ),
+                )
+            envs = getattr(self, attribute)
+        results = run_greedy_episodes(
+            envs, lambda obs: self.policy(obs, deterministic=True), num_episodes
+        )
+        returns, successes, lengths = (np.array(x, float) for x in zip(*results))
+        return {"return": returns.mean(), "success": successes.mean(), "length": lengths.mean()}
+
+    # ------------------------------------------------------------------------ checkpoints
+    def state_arrays(self):
+        """Everything needed to resume, as {name: ndarray} (environments restart episodes)."""
+        arrays = ckpt.tree_to_arrays("learner", self.learner)
+        for name, part in (
+            ("normalizer", self.normalizer),
+            ("replay", self.replay),
+            ("dep", self.dep),
+            ("schedule", self.schedule),
+        ):
+            arrays.update({f"{name}/{k}": np.asarray(v) for k, v in part.state_dict().items()})
+        return arrays
+
+    def state_meta(self):
+        return dict(
+            steps=self.steps,
+            updates=self.updates,
+            episodes=self.episodes,
+            last_update_step=self.last_update_step,
+            timers=self.timers,
+            rng=self.rng.bit_generator.state,
+            env_random_states=[_random_state_to_json(e.random_state) for e in self.envs],
+        )
+
+    def load_state(self, arrays, meta):
+        """Restores a checkpoint written by `state_arrays`/`state_meta` of the same config."""
+        self.learner = ckpt.arrays_to_tree("learner", arrays, self.learner)
+        for name, part in (
+            ("normalizer", self.normalizer),
+            ("replay", self.replay),
+            ("dep", self.dep),
+            ("schedule", self.schedule),
+        ):
+            prefix = f"{name}/"
+            part.load_state_dict(
+                {k[len(prefix) :]: v for k, v in arrays.items() if k.startswith(prefix)}
+            )
+        for key in ("steps", "updates", "episodes", "last_update_step"):
+            setattr(self, key, int(meta[key]))
+        self.timers = dict(meta["timers"])
+        self.rng.bit_generator.state = meta["rng"]
+        for env, state in zip(self.envs, meta["env_random_states"]):
+            env.random_state.set_state(_random_state_from_json(state))
+        self._actor = acting.numpy_actor_params(self.learner)
+        self._reset_all()
 
 
 def run_greedy_episodes(envs, policy, num_episodes):
-  """Runs `num_episodes` episodes over `envs` in lockstep with a batched policy.
+    """Runs `num_episodes` episodes over `envs` in lockstep with a batched policy.
 
-  Args:
-    envs: flat-observation arm_suite environments.
-    policy: callable(obs (N, obs_dim) float32) -> actions (N, 6) in [-1, 1].
-  Returns a list of (return, success, length in control steps).
-  """
-  results = []
-  active = list(range(min(len(envs), num_episodes)))
-  started = len(active)
-  signals = {i: envs[i].reset().observation['signals'] for i in active}
-  ret = {i: 0.0 for i in active}
-  length = {i: 0 for i in active}
-  while active:
-    obs = np.stack([signals[i][:arm_suite.POLICY_SIZE] for i in active]).astype(np.float32)
-    commands = to_env_action(policy(obs))
-    still = []
-    for row, i in enumerate(active):
-      ts = envs[i].step(commands[row])
-      ret[i] += ts.reward
-      length[i] += 1
-      signals[i] = ts.observation['signals']
-      if ts.last():
-        results.append((ret[i], ts.discount == 0.0, length[i]))
-        if started < num_episodes:
-          started += 1
-          signals[i], ret[i], length[i] = envs[i].reset().observation['signals'], 0.0, 0
-          still.append(i)
-      else:
-        still.append(i)
-    active = still
-  return results
+    Args:
+      envs: flat-observation arm_suite environments.
+      policy: callable(obs (N, obs_dim) float32) -> actions (N, 6) in [-1, 1].
+    Returns a list of (return, success, length in control steps).
+    """
+    results = []
+    active = list(range(min(len(envs), num_episodes)))
+    started = len(active)
+    signals = {i: envs[i].reset().observation["signals"] for i in active}
+    ret = {i: 0.0 for i in active}
+    length = {i: 0 for i in active}
+    while active:
+        obs = np.stack([signals[i][: arm_suite.POLICY_SIZE] for i in active]).astype(np.float32)
+        commands = to_env_action(policy(obs))
+        still = []
+        for row, i in enumerate(active):
+            ts = envs[i].step(commands[row])
+            ret[i] += ts.reward
+            length[i] += 1
+            signals[i] = ts.observation["signals"]
+            if ts.last():
+                results.append((ret[i], ts.discount == 0.0, length[i]))
+                if started < num_episodes:
+                    started += 1
+                    signals[i], ret[i], length[i] = envs[i].reset().observation["signals"], 0.0, 0
+                    still.append(i)
+            else:
+                still.append(i)
+        active = still
+    return results
 
 
 def _random_state_to_json(random_state):
-  name, keys, pos, has_gauss, cached = random_state.get_state()
-  return [name, keys.tolist(), int(pos), int(has_gauss), float(cached)]
+    name, keys, pos, has_gauss, cached = random_state.get_state()
+    return [name, keys.tolist(), int(pos), int(has_gauss), float(cached)]
 
 
 def _random_state_from_json(state):
-  name, keys, pos, has_gauss, cached = state
-  return (name, np.array(keys, np.uint32), pos, has_gauss, cached)
+    name, keys, pos, has_gauss, cached = state
+    return (name, np.array(keys, np.uint32), pos, has_gauss, cached)

@@ -8,68 +8,77 @@ import numpy as np
 
 from agents.mpo import acting
 
-POLICY_FILE = 'policy.npz'
+POLICY_FILE = "policy.npz"
 
 
 def save_policy(path, trainer):
-  """Writes the trainer's current actor and observation statistics atomically."""
-  actor = trainer._actor
-  arrays = {'obs_mean': trainer.normalizer.mean, 'obs_std': trainer.normalizer.std,
-            'std_min': np.float32(trainer.config.mpo.std_min),
-            'std_max': np.float32(trainer.config.mpo.std_max),
-            'steps': np.int64(trainer.steps)}
-  for i, (w, b) in enumerate(actor['hidden']):
-    arrays[f'hidden_{i}_w'], arrays[f'hidden_{i}_b'] = w, b
-  for head in ('mean', 'std'):
-    arrays[f'{head}_w'], arrays[f'{head}_b'] = actor[head]
-  tmp = f'{path}.tmp.npz'
-  np.savez(tmp, **arrays)
-  os.replace(tmp, path)
+    """Writes the trainer's current actor and observation statistics atomically."""
+    actor = trainer._actor
+    arrays = {
+        "obs_mean": trainer.normalizer.mean,
+        "obs_std": trainer.normalizer.std,
+        "std_min": np.float32(trainer.config.mpo.std_min),
+        "std_max": np.float32(trainer.config.mpo.std_max),
+        "steps": np.int64(trainer.steps),
+    }
+    for i, (w, b) in enumerate(actor["hidden"]):
+        arrays[f"hidden_{i}_w"], arrays[f"hidden_{i}_b"] = w, b
+    for head in ("mean", "std"):
+        arrays[f"{head}_w"], arrays[f"{head}_b"] = actor[head]
+    tmp = f"{path}.tmp.npz"
+    np.savez(tmp, **arrays)
+    os.replace(tmp, path)
 
 
 class LoadedPolicy:
-  """A trained actor: `policy(obs (N, obs_dim), deterministic=True, rng=None) -> (N, 6)` muscle
-  commands in [0, 1]. `deterministic` acts with the Gaussian mean; otherwise samples with
-  `rng` (a np.random.Generator)."""
+    """A trained actor: `policy(obs (N, obs_dim), deterministic=True, rng=None) -> (N, 6)` muscle
+    commands in [0, 1]. `deterministic` acts with the Gaussian mean; otherwise samples with
+    `rng` (a np.random.Generator)."""
 
-  def __init__(self, arrays, env_name, seed, steps):
-    hidden, i = [], 0
-    while f'hidden_{i}_w' in arrays:
-      hidden.append((arrays[f'hidden_{i}_w'], arrays[f'hidden_{i}_b']))
-      i += 1
-    self._params = {'hidden': hidden, 'mean': (arrays['mean_w'], arrays['mean_b']),
-                    'std': (arrays['std_w'], arrays['std_b'])}
-    self._obs_mean, self._obs_std = arrays['obs_mean'], arrays['obs_std']
-    self._std_range = (float(arrays['std_min']), float(arrays['std_max']))
-    self.env_name, self.seed, self.steps = env_name, seed, steps
-    self.obs_dim = int(self._obs_mean.shape[0])
+    def __init__(self, arrays, env_name, seed, steps):
+        hidden, i = [], 0
+        while f"hidden_{i}_w" in arrays:
+            hidden.append((arrays[f"hidden_{i}_w"], arrays[f"hidden_{i}_b"]))
+            i += 1
+        self._params = {
+            "hidden": hidden,
+            "mean": (arrays["mean_w"], arrays["mean_b"]),
+            "std": (arrays["std_w"], arrays["std_b"]),
+        }
+        self._obs_mean, self._obs_std = arrays["obs_mean"], arrays["obs_std"]
+        self._std_range = (float(arrays["std_min"]), float(arrays["std_max"]))
+        self.env_name, self.seed, self.steps = env_name, seed, steps
+        self.obs_dim = int(self._obs_mean.shape[0])
 
-  def mean_std(self, obs):
-    """Gaussian (mean, std) in agent space [-1, 1], each (N, 6)."""
-    obs = np.asarray(obs, np.float32)
-    if obs.ndim != 2 or obs.shape[1] != self.obs_dim:
-      raise ValueError(f'obs must have shape (N, {self.obs_dim}), got {obs.shape}')
-    return acting.policy_mean_std(self._params, self._obs_mean, self._obs_std, obs,
-                                  *self._std_range)
+    def mean_std(self, obs):
+        """Gaussian (mean, std) in agent space [-1, 1], each (N, 6)."""
+        obs = np.asarray(obs, np.float32)
+        if obs.ndim != 2 or obs.shape[1] != self.obs_dim:
+            raise ValueError(f"obs must have shape (N, {self.obs_dim}), got {obs.shape}")
+        return acting.policy_mean_std(
+            self._params, self._obs_mean, self._obs_std, obs, *self._std_range
+        )
 
-  def __call__(self, obs, deterministic=True, rng=None):
-    mean, std = self.mean_std(obs)
-    if deterministic:
-      return acting.to_env_action(mean)
-    if rng is None:
-      raise ValueError('sampling (deterministic=False) needs rng, a np.random.Generator')
-    return acting.to_env_action(acting.sample(mean, std, rng))
+    def __call__(self, obs, deterministic=True, rng=None):
+        mean, std = self.mean_std(obs)
+        if deterministic:
+            return acting.to_env_action(mean)
+        if rng is None:
+            raise ValueError("sampling (deterministic=False) needs rng, a np.random.Generator")
+        return acting.to_env_action(acting.sample(mean, std, rng))
 
 
 def load_policy(workdir):
-  """The latest saved policy of the run in `workdir` (see `agents.train`)."""
-  path = os.path.join(workdir, POLICY_FILE)
-  config_path = os.path.join(workdir, 'config.json')
-  if not os.path.exists(path) or not os.path.exists(config_path):
-    raise FileNotFoundError(f'{workdir} holds no trained policy ({POLICY_FILE} and '
-                            'config.json are written by agents.train at each checkpoint)')
-  with open(config_path) as f:
-    run = json.load(f)
-  with np.load(path) as data:
-    arrays = {k: data[k] for k in data.files}
-  return LoadedPolicy(arrays, run['env'], run['seed'], int(arrays['steps']))
+    """The latest saved policy of the run in `workdir` (see `agents.train`)."""
+    path = os.path.join(workdir, POLICY_FILE)
+    config_path = os.path.join(workdir, "config.json")
+    if not os.path.exists(path) or not os.path.exists(config_path):
+        raise FileNotFoundError(
+            f"{workdir} holds no trained policy ({POLICY_FILE} and "
+            "config.json are written by agents.train at each checkpoint)"
+        )
+    with open(config_path) as f:
+        run = json.load(f)
+    with np.load(path) as data:
+        arrays = {k: data[k] for k in data.files}
+    return LoadedPolicy(arrays, run["env"], run["seed"], int(arrays["steps"]))

@@ -10,32 +10,62 @@ from agents.dep import DEPConfig
 PRESETS = {
     # Tonic MPO defaults + the paper's four overrides; DEP-RL's reaching schedule. The paper does
     # not state the training length: 5e6 steps is our choice (BUILD_NOTES.md).
-    'paper': TrainConfig(),
+    "paper": TrainConfig(),
     # 10 envs, 5 updates of 256 every 50 steps (0.1 updates/step), DEP alone for 10k steps
     # (the calibration prototype's schedule), with 128-128 networks (2.7x the updates/s of
     # 256-256 on this CPU) and 3-step returns (faster propagation of the -0.2/step time cost).
-    'quick': TrainConfig(
-        mpo=MPOConfig(hidden_sizes=(128, 128), n_step=3, batch_iterations=5,
-                      steps_before_batches=10_000, replay_size=300_000),
-        total_steps=300_000, eval_every=20_000, eval_episodes=20, checkpoint_every=20_000),
+    "quick": TrainConfig(
+        mpo=MPOConfig(
+            hidden_sizes=(128, 128),
+            n_step=3,
+            batch_iterations=5,
+            steps_before_batches=10_000,
+            replay_size=300_000,
+        ),
+        total_steps=300_000,
+        eval_every=20_000,
+        eval_episodes=20,
+        checkpoint_every=20_000,
+    ),
     # The study's budget (BUILD_NOTES.md, "Choosing the study preset"): the paper's DEP-only
     # warm-up of 1e6 steps into a 1e6 replay, then quick's learner (128-128, n = 3, 0.1
     # updates/step) until convergence or 4e6 steps.
-    'study': TrainConfig(
-        mpo=MPOConfig(hidden_sizes=(128, 128), n_step=3, batch_iterations=5,
-                      steps_before_batches=1_000_000, replay_size=1_000_000),
-        total_steps=4_000_000, eval_every=100_000, eval_episodes=20,
-        checkpoint_every=100_000),
+    "study": TrainConfig(
+        mpo=MPOConfig(
+            hidden_sizes=(128, 128),
+            n_step=3,
+            batch_iterations=5,
+            steps_before_batches=1_000_000,
+            replay_size=1_000_000,
+        ),
+        total_steps=4_000_000,
+        eval_every=100_000,
+        eval_episodes=20,
+        checkpoint_every=100_000,
+    ),
     # Seconds, for tests: tiny networks, tiny budget.
-    'tiny': TrainConfig(
-        mpo=MPOConfig(hidden_sizes=(16, 16), batch_size=32, batch_iterations=2, num_samples=4,
-                      steps_before_batches=200, steps_between_batches=50, replay_size=10_000),
-        dep=DEPConfig(), num_envs=2, total_steps=1_000, eval_every=500, eval_episodes=2,
-        checkpoint_every=500, time_limit=0.5),
+    "tiny": TrainConfig(
+        mpo=MPOConfig(
+            hidden_sizes=(16, 16),
+            batch_size=32,
+            batch_iterations=2,
+            num_samples=4,
+            steps_before_batches=200,
+            steps_between_batches=50,
+            replay_size=10_000,
+        ),
+        dep=DEPConfig(),
+        num_envs=2,
+        total_steps=1_000,
+        eval_every=500,
+        eval_episodes=2,
+        checkpoint_every=500,
+        time_limit=0.5,
+    ),
 }
 
 
 def get_preset(name):
-  if name not in PRESETS:
-    raise ValueError(f'unknown preset {name!r}; valid: {sorted(PRESETS)}')
-  return PRESETS[name]
+    if name not in PRESETS:
+        raise ValueError(f"unknown preset {name!r}; valid: {sorted(PRESETS)}")
+    return PRESETS[name]

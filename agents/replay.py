@@ -21,6 +21,7 @@ A window that is not complete yet (fewer than n steps recorded after k, episode 
 not sampled. With n = 1 a batch is the plain transition with discount gamma * (1 - terminated).
 Sampling is uniform with replacement over the sampleable transitions.
 """
+
 from __future__ import annotations
 
 from typing import Mapping
@@ -33,13 +34,27 @@ _FIELDS = ("observation", "action", "reward", "next_observation", "terminated", 
 
 
 class Replay:
-    def __init__(self, capacity: int = 1_000_000, n_step: int = 1, discount: float = 0.99,
-                 obs_dim: int | None = None, act_dim: int = 6, num_envs: int = 1,
-                 seed: int | None = None):
-        for name, value, low in (("capacity", capacity, 1), ("n_step", n_step, 1),
-                                 ("act_dim", act_dim, 1), ("num_envs", num_envs, 1)):
-            if not (isinstance(value, (int, np.integer)) and not isinstance(value, bool)
-                    and value >= low):
+    def __init__(
+        self,
+        capacity: int = 1_000_000,
+        n_step: int = 1,
+        discount: float = 0.99,
+        obs_dim: int | None = None,
+        act_dim: int = 6,
+        num_envs: int = 1,
+        seed: int | None = None,
+    ):
+        for name, value, low in (
+            ("capacity", capacity, 1),
+            ("n_step", n_step, 1),
+            ("act_dim", act_dim, 1),
+            ("num_envs", num_envs, 1),
+        ):
+            if not (
+                isinstance(value, (int, np.integer))
+                and not isinstance(value, bool)
+                and value >= low
+            ):
                 raise ValueError(f"Replay {name} must be an integer >= {low}, got {value!r}")
         if obs_dim is None or not (isinstance(obs_dim, (int, np.integer)) and obs_dim >= 1):
             raise ValueError(f"Replay obs_dim must be an integer >= 1, got {obs_dim!r}")
@@ -47,8 +62,10 @@ class Replay:
             raise ValueError(f"Replay discount must be in [0, 1], got {discount!r}")
         rows = int(capacity) // int(num_envs)
         if rows < n_step:
-            raise ValueError(f"Replay capacity // num_envs = {rows} rows must be >= n_step = "
-                             f"{n_step}; raise capacity to at least {n_step * num_envs}")
+            raise ValueError(
+                f"Replay capacity // num_envs = {rows} rows must be >= n_step = "
+                f"{n_step}; raise capacity to at least {n_step * num_envs}"
+            )
         self.capacity = rows * int(num_envs)
         self.rows = rows
         self.n_step = int(n_step)
@@ -76,15 +93,26 @@ class Replay:
     def add(self, obs, action, reward, next_obs, terminated, truncated) -> None:
         """Add one step of all W environments (obs (W, d), action (W, a), reward (W,), ...)."""
         w = self.num_envs
-        shapes = {"obs": (w, self.obs_dim), "action": (w, self.act_dim), "reward": (w,),
-                  "next_obs": (w, self.obs_dim), "terminated": (w,), "truncated": (w,)}
-        given = {"obs": obs, "action": action, "reward": reward, "next_obs": next_obs,
-                 "terminated": terminated, "truncated": truncated}
+        shapes = {
+            "obs": (w, self.obs_dim),
+            "action": (w, self.act_dim),
+            "reward": (w,),
+            "next_obs": (w, self.obs_dim),
+            "terminated": (w,),
+            "truncated": (w,),
+        }
+        given = {
+            "obs": obs,
+            "action": action,
+            "reward": reward,
+            "next_obs": next_obs,
+            "terminated": terminated,
+            "truncated": truncated,
+        }
         for name, value in given.items():
             shape = np.shape(value)
             if shape != shapes[name]:
-                raise ValueError(f"Replay.add: {name} must have shape {shapes[name]}, "
-                                 f"got {shape}")
+                raise ValueError(f"Replay.add: {name} must have shape {shapes[name]}, got {shape}")
         if self._data is None:
             self._allocate()
         d = self._data
@@ -111,7 +139,7 @@ class Replay:
         if tail_start >= t:
             return start, n_main, np.empty(0, np.int64), np.empty(0, np.int64)
         times = np.arange(tail_start, t)
-        done = self._data["done"][times % self.rows]                       # (tail, W)
+        done = self._data["done"][times % self.rows]  # (tail, W)
         # closed[i, w]: an episode end at or after tail time i (within the recorded steps).
         closed = np.logical_or.accumulate(done[::-1], axis=0)[::-1]
         ti, ei = np.nonzero(closed)
@@ -129,8 +157,10 @@ class Replay:
         start, n_main, tail_times, tail_envs = self._sampleable()
         total = n_main + tail_times.size
         if total == 0:
-            raise ValueError(f"Replay.sample: no complete {self.n_step}-step window yet "
-                             f"({len(self)} transitions stored)")
+            raise ValueError(
+                f"Replay.sample: no complete {self.n_step}-step window yet "
+                f"({len(self)} transitions stored)"
+            )
         u = self.rng.integers(0, total, size=count)
         in_main = u < n_main
         times = np.where(in_main, start + u // self.num_envs, 0)
@@ -144,15 +174,14 @@ class Replay:
     def _gather(self, times, envs):
         d, n = self._data, self.n_step
         rows0 = times % self.rows
-        batch = {"observation": d["observation"][rows0, envs],
-                 "action": d["action"][rows0, envs]}
+        batch = {"observation": d["observation"][rows0, envs], "action": d["action"][rows0, envs]}
         if n == 1:
             term = d["terminated"][rows0, envs]
             batch["reward"] = d["reward"][rows0, envs]
             batch["discount"] = np.where(term, 0.0, self.gamma).astype(np.float32)
             batch["next_observation"] = d["next_observation"][rows0, envs]
             return batch
-        rows = (times[:, None] + np.arange(n)) % self.rows                  # (B, n)
+        rows = (times[:, None] + np.arange(n)) % self.rows  # (B, n)
         e = envs[:, None]
         done = d["done"][rows, e]
         # step i is in the window if no episode end occurred at steps 0..i-1
@@ -181,9 +210,12 @@ class Replay:
     # ------------------------------------------------------------- checkpoint
     def state_dict(self) -> dict:
         """Filled rows only (in storage order) plus the add counter; the rng is not saved."""
-        state = {"total_rows": np.asarray(self.total_rows, np.int64),
-                 "shape": np.asarray([self.rows, self.num_envs, self.obs_dim, self.act_dim,
-                                      self.n_step], np.int64)}
+        state = {
+            "total_rows": np.asarray(self.total_rows, np.int64),
+            "shape": np.asarray(
+                [self.rows, self.num_envs, self.obs_dim, self.act_dim, self.n_step], np.int64
+            ),
+        }
         filled = min(self.total_rows, self.rows)
         for key in _FIELDS:
             if self._data is None:
@@ -195,8 +227,10 @@ class Replay:
         shape = tuple(int(s) for s in np.asarray(state["shape"]))
         mine = (self.rows, self.num_envs, self.obs_dim, self.act_dim, self.n_step)
         if shape[:4] != mine[:4]:
-            raise ValueError(f"Replay state has (rows, num_envs, obs_dim, act_dim) = "
-                             f"{shape[:4]}, this buffer has {mine[:4]}")
+            raise ValueError(
+                f"Replay state has (rows, num_envs, obs_dim, act_dim) = "
+                f"{shape[:4]}, this buffer has {mine[:4]}"
+            )
         total = int(state["total_rows"])
         self.total_rows = total
         if total == 0:
@@ -207,6 +241,8 @@ class Replay:
         for key in _FIELDS:
             value = np.asarray(state[key])
             if value.shape[0] != filled:
-                raise ValueError(f"Replay state {key!r} has {value.shape[0]} rows, "
-                                 f"total_rows={total} needs {filled}")
+                raise ValueError(
+                    f"Replay state {key!r} has {value.shape[0]} rows, "
+                    f"total_rows={total} needs {filled}"
+                )
             self._data[key][:filled] = value

@@ -32,275 +32,320 @@ TRACEBACK_LINES = 12
 
 
 class InjectedFailure(RuntimeError):
-  """Raised by a job told to fail (a test hook: Job.fail_attempts)."""
+    """Raised by a job told to fail (a test hook: Job.fail_attempts)."""
 
 
 @dataclasses.dataclass(frozen=True)
 class Job:
-  """One (cell, seed) agent of the study.
+    """One (cell, seed) agent of the study.
 
-  workdir: absolute path of the run (`<study_dir>/<cell>/seed_<s>`).  attempt: 0 for the first
-  try, 1.. for retries.  fail_attempts: test hook, the job raises InjectedFailure while
-  attempt < fail_attempts (before any work).
-  """
-  cell: str
-  seed: int
-  workdir: str
-  preset: str
-  overrides: Tuple[str, ...] = ()
-  rollouts: int = 1000
-  video: bool = True
-  attempt: int = 0
-  fail_attempts: int = 0
+    workdir: absolute path of the run (`<study_dir>/<cell>/seed_<s>`).  attempt: 0 for the first
+    try, 1.. for retries.  fail_attempts: test hook, the job raises InjectedFailure while
+    attempt < fail_attempts (before any work).
+    """
 
-  @property
-  def name(self):
-    return f'{self.cell}/seed_{self.seed}'
+    cell: str
+    seed: int
+    workdir: str
+    preset: str
+    overrides: Tuple[str, ...] = ()
+    rollouts: int = 1000
+    video: bool = True
+    attempt: int = 0
+    fail_attempts: int = 0
+
+    @property
+    def name(self):
+        return f"{self.cell}/seed_{self.seed}"
 
 
 @dataclasses.dataclass
 class Outcome:
-  """A finished attempt: ok with the job's result dict, or not ok with the error text."""
-  ok: bool
-  result: Optional[dict] = None
-  error: str = ''
+    """A finished attempt: ok with the job's result dict, or not ok with the error text."""
+
+    ok: bool
+    result: Optional[dict] = None
+    error: str = ""
 
 
 def last_lines(text, n=TRACEBACK_LINES):
-  return '\n'.join(text.rstrip().splitlines()[-n:])
+    return "\n".join(text.rstrip().splitlines()[-n:])
 
 
 def checkpoint_step(workdir):
-  """Step of the workdir's newest checkpoint (0 when there is none)."""
-  pointer = os.path.join(workdir, 'checkpoints', 'LATEST')
-  try:
-    with open(pointer) as f:
-      return int(f.read().strip().split('_')[-1])
-  except (OSError, ValueError):
-    return 0
+    """Step of the workdir's newest checkpoint (0 when there is none)."""
+    pointer = os.path.join(workdir, "checkpoints", "LATEST")
+    try:
+        with open(pointer) as f:
+            return int(f.read().strip().split("_")[-1])
+    except (OSError, ValueError):
+        return 0
 
 
 def _json_safe(value):
-  """numpy scalars/arrays -> Python."""
-  if isinstance(value, dict):
-    return {str(k): _json_safe(v) for k, v in value.items()}
-  if isinstance(value, (list, tuple)):
-    return [_json_safe(v) for v in value]
-  if hasattr(value, 'tolist'):
-    return value.tolist()
-  return value
+    """numpy scalars/arrays -> Python."""
+    if isinstance(value, dict):
+        return {str(k): _json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_safe(v) for v in value]
+    if hasattr(value, "tolist"):
+        return value.tolist()
+    return value
 
 
 def figures_of(workdir):
-  """Figure and video files the evaluation wrote (paths relative to the workdir), sorted."""
-  root = os.path.join(workdir, 'evaluation')
-  found = []
-  for base, _, files in os.walk(root):
-    for name in files:
-      if name.lower().endswith(('.png', '.svg', '.pdf', '.mp4', '.gif')):
-        found.append(os.path.relpath(os.path.join(base, name), workdir))
-  return sorted(found)
+    """Figure and video files the evaluation wrote (paths relative to the workdir), sorted."""
+    root = os.path.join(workdir, "evaluation")
+    found = []
+    for base, _, files in os.walk(root):
+        for name in files:
+            if name.lower().endswith((".png", ".svg", ".pdf", ".mp4", ".gif")):
+                found.append(os.path.relpath(os.path.join(base, name), workdir))
+    return sorted(found)
 
 
 def run_job(job: Job) -> dict:
-  """Train (or resume, or skip if finished) then evaluate one job; returns its result dict,
-  also written, less its metrics (see evaluation/metrics.json), to `<workdir>/job.json`.
+    """Train (or resume, or skip if finished) then evaluate one job; returns its result dict,
+    also written, less its metrics (see evaluation/metrics.json), to `<workdir>/job.json`.
 
-  Result keys: cell, seed, attempt, resumed_from_step (the checkpoint step training resumed
-  from, 0 for a fresh start), train_s (this call's training wall-clock), train_wall_s (the
-  run's training wall-clock over all resumes, from summary.json), steps, updates,
-  final_eval_success, eval_s, job_s (this call from its first import: setup, training and
-  evaluation), metrics (the evaluation's metrics dict), figures.
-  """
-  start = time.perf_counter()
-  if job.attempt < job.fail_attempts:
-    raise InjectedFailure(f'injected failure of {job.name}, attempt {job.attempt} '
-                          f'(fails while attempt < {job.fail_attempts})')
-  os.environ.setdefault('MUJOCO_GL', 'egl')  # before the first dm_control import
-  from agents.train import train
-  from analysis.evaluate import evaluate_workdir
+    Result keys: cell, seed, attempt, resumed_from_step (the checkpoint step training resumed
+    from, 0 for a fresh start), train_s (this call's training wall-clock), train_wall_s (the
+    run's training wall-clock over all resumes, from summary.json), steps, updates,
+    final_eval_success, eval_s, job_s (this call from its first import: setup, training and
+    evaluation), metrics (the evaluation's metrics dict), figures.
+    """
+    start = time.perf_counter()
+    if job.attempt < job.fail_attempts:
+        raise InjectedFailure(
+            f"injected failure of {job.name}, attempt {job.attempt} "
+            f"(fails while attempt < {job.fail_attempts})"
+        )
+    os.environ.setdefault("MUJOCO_GL", "egl")  # before the first dm_control import
+    from agents.train import train
+    from analysis.evaluate import evaluate_workdir
 
-  os.makedirs(job.workdir, exist_ok=True)
-  resumed_from = checkpoint_step(job.workdir)
-  t0 = time.perf_counter()
-  summary = train(job.workdir, env=job.cell, seed=job.seed, preset=job.preset,
-                  overrides=list(job.overrides), progress=False)
-  t1 = time.perf_counter()
-  metrics = evaluate_workdir(job.workdir, num_rollouts=job.rollouts, deterministic=True,
-                             seed=job.seed, video=job.video, progress=False)
-  t2 = time.perf_counter()
-  result = _json_safe(dict(
-      cell=job.cell, seed=job.seed, attempt=job.attempt, resumed_from_step=resumed_from,
-      train_s=t1 - t0, train_wall_s=summary.get('wall_s'), steps=summary.get('steps'),
-      updates=summary.get('updates'), final_eval_success=summary.get('final_eval_success'),
-      eval_s=t2 - t1, job_s=t2 - start, metrics=dict(metrics),
-      figures=figures_of(job.workdir)))
-  # The metrics stay in evaluation/metrics.json, their one home.
-  write_json_atomic(os.path.join(job.workdir, 'job.json'),
-                    {k: v for k, v in result.items() if k != 'metrics'})
-  return result
+    os.makedirs(job.workdir, exist_ok=True)
+    resumed_from = checkpoint_step(job.workdir)
+    t0 = time.perf_counter()
+    summary = train(
+        job.workdir,
+        env=job.cell,
+        seed=job.seed,
+        preset=job.preset,
+        overrides=list(job.overrides),
+        progress=False,
+    )
+    t1 = time.perf_counter()
+    metrics = evaluate_workdir(
+        job.workdir,
+        num_rollouts=job.rollouts,
+        deterministic=True,
+        seed=job.seed,
+        video=job.video,
+        progress=False,
+    )
+    t2 = time.perf_counter()
+    result = _json_safe(
+        dict(
+            cell=job.cell,
+            seed=job.seed,
+            attempt=job.attempt,
+            resumed_from_step=resumed_from,
+            train_s=t1 - t0,
+            train_wall_s=summary.get("wall_s"),
+            steps=summary.get("steps"),
+            updates=summary.get("updates"),
+            final_eval_success=summary.get("final_eval_success"),
+            eval_s=t2 - t1,
+            job_s=t2 - start,
+            metrics=dict(metrics),
+            figures=figures_of(job.workdir),
+        )
+    )
+    # The metrics stay in evaluation/metrics.json, their one home.
+    write_json_atomic(
+        os.path.join(job.workdir, "job.json"), {k: v for k, v in result.items() if k != "metrics"}
+    )
+    return result
 
 
 class _Redirect:
-  """Sends the process's stdout/stderr (file descriptors, so C output too) to a log file."""
+    """Sends the process's stdout/stderr (file descriptors, so C output too) to a log file."""
 
-  def __init__(self, path):
-    self.path = path
+    def __init__(self, path):
+        self.path = path
 
-  def __enter__(self):
-    os.makedirs(os.path.dirname(self.path), exist_ok=True)
-    sys.stdout.flush(), sys.stderr.flush()
-    self._saved = [os.dup(1), os.dup(2)]
-    self._file = open(self.path, 'a')
-    self._file.write(f'--- {time.strftime("%Y-%m-%d %H:%M:%S")} job start (pid {os.getpid()})\n')
-    self._file.flush()
-    os.dup2(self._file.fileno(), 1)
-    os.dup2(self._file.fileno(), 2)
-    return self
+    def __enter__(self):
+        os.makedirs(os.path.dirname(self.path), exist_ok=True)
+        sys.stdout.flush(), sys.stderr.flush()
+        self._saved = [os.dup(1), os.dup(2)]
+        self._file = open(self.path, "a")
+        self._file.write(
+            f"--- {time.strftime('%Y-%m-%d %H:%M:%S')} job start (pid {os.getpid()})\n"
+        )
+        self._file.flush()
+        os.dup2(self._file.fileno(), 1)
+        os.dup2(self._file.fileno(), 2)
+        return self
 
-  def __exit__(self, *exc):
-    sys.stdout.flush(), sys.stderr.flush()
-    os.dup2(self._saved[0], 1)
-    os.dup2(self._saved[1], 2)
-    for fd in self._saved:
-      os.close(fd)
-    self._file.close()
+    def __exit__(self, *exc):
+        sys.stdout.flush(), sys.stderr.flush()
+        os.dup2(self._saved[0], 1)
+        os.dup2(self._saved[1], 2)
+        for fd in self._saved:
+            os.close(fd)
+        self._file.close()
 
 
 def run_job_captured(job: Job) -> Outcome:
-  """`run_job` that never raises: the failure's traceback becomes the Outcome's error.
-  The job's own output goes to `<workdir>/job.log`."""
-  with _Redirect(os.path.join(job.workdir, 'job.log')):
-    try:
-      return Outcome(True, run_job(job))
-    except BaseException:  # noqa: BLE001 -- every failure is the job's, reported by the driver
-      text = traceback.format_exc()
-      print(text, file=sys.stderr)
-      return Outcome(False, error=last_lines(text))
+    """`run_job` that never raises: the failure's traceback becomes the Outcome's error.
+    The job's own output goes to `<workdir>/job.log`."""
+    with _Redirect(os.path.join(job.workdir, "job.log")):
+        try:
+            return Outcome(True, run_job(job))
+        except BaseException:  # noqa: BLE001 -- every failure is the job's, reported by the driver
+            text = traceback.format_exc()
+            print(text, file=sys.stderr)
+            return Outcome(False, error=last_lines(text))
 
 
 # --------------------------------------------------------------------------- local processes
 def _local_child(conn, job):
-  """Entry point of a spawned job process: runs the job, sends its Outcome back."""
-  os.environ.setdefault('MUJOCO_GL', 'egl')
-  outcome = run_job_captured(job)
-  conn.send(outcome)
-  conn.close()
+    """Entry point of a spawned job process: runs the job, sends its Outcome back."""
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    outcome = run_job_captured(job)
+    conn.send(outcome)
+    conn.close()
 
 
 class LocalBackend:
-  """Each job in its own spawned process, at most `concurrency` at once."""
+    """Each job in its own spawned process, at most `concurrency` at once."""
 
-  def __init__(self, concurrency):
-    import multiprocessing
-    if int(concurrency) < 1:
-      raise ValueError(f'concurrency must be >= 1, got {concurrency!r}')
-    self.concurrency = int(concurrency)
-    self._ctx = multiprocessing.get_context('spawn')
-    self._running = {}  # receiving connection -> (process, job)
+    def __init__(self, concurrency):
+        import multiprocessing
 
-  def has_capacity(self):
-    return len(self._running) < self.concurrency
+        if int(concurrency) < 1:
+            raise ValueError(f"concurrency must be >= 1, got {concurrency!r}")
+        self.concurrency = int(concurrency)
+        self._ctx = multiprocessing.get_context("spawn")
+        self._running = {}  # receiving connection -> (process, job)
 
-  def busy(self):
-    return bool(self._running)
+    def has_capacity(self):
+        return len(self._running) < self.concurrency
 
-  def submit(self, job):
-    receive, send = self._ctx.Pipe(duplex=False)
-    process = self._ctx.Process(target=_local_child, args=(send, job),
-                                name=f'arm-study {job.name}', daemon=False)
-    process.start()
-    send.close()  # the child holds the only writer: its death reads as EOF here
-    self._running[receive] = (process, job)
+    def busy(self):
+        return bool(self._running)
 
-  def next_done(self):
-    from multiprocessing.connection import wait
-    ready = wait(list(self._running))[0]
-    process, job = self._running.pop(ready)
-    try:
-      outcome = ready.recv()
-    except (EOFError, OSError):
-      outcome = None
-    ready.close()
-    process.join()
-    if outcome is None:
-      code = process.exitcode
-      how = f'killed by signal {-code}' if code is not None and code < 0 else f'exit code {code}'
-      outcome = Outcome(False, error=f'the job process died ({how}) before reporting a '
-                        f'result; see {os.path.join(job.workdir, "job.log")}')
-    return job, outcome
+    def submit(self, job):
+        receive, send = self._ctx.Pipe(duplex=False)
+        process = self._ctx.Process(
+            target=_local_child, args=(send, job), name=f"arm-study {job.name}", daemon=False
+        )
+        process.start()
+        send.close()  # the child holds the only writer: its death reads as EOF here
+        self._running[receive] = (process, job)
 
-  def close(self):
-    """Stops jobs still running (their checkpoints let a rerun resume them)."""
-    for receive, (process, _) in list(self._running.items()):
-      process.terminate()
-    for receive, (process, _) in list(self._running.items()):
-      process.join(10)
-      if process.is_alive():
-        process.kill()
+    def next_done(self):
+        from multiprocessing.connection import wait
+
+        ready = wait(list(self._running))[0]
+        process, job = self._running.pop(ready)
+        try:
+            outcome = ready.recv()
+        except (EOFError, OSError):
+            outcome = None
+        ready.close()
         process.join()
-      receive.close()
-    self._running.clear()
+        if outcome is None:
+            code = process.exitcode
+            how = (
+                f"killed by signal {-code}"
+                if code is not None and code < 0
+                else f"exit code {code}"
+            )
+            outcome = Outcome(
+                False,
+                error=f"the job process died ({how}) before reporting a "
+                f"result; see {os.path.join(job.workdir, 'job.log')}",
+            )
+        return job, outcome
+
+    def close(self):
+        """Stops jobs still running (their checkpoints let a rerun resume them)."""
+        for receive, (process, _) in list(self._running.items()):
+            process.terminate()
+        for receive, (process, _) in list(self._running.items()):
+            process.join(10)
+            if process.is_alive():
+                process.kill()
+                process.join()
+            receive.close()
+        self._running.clear()
 
 
 # --------------------------------------------------------------------------- Ray
 class RayBackend:
-  """One `ray.remote` task per job (a fresh worker process each, `num_cpus` CPUs reserved).
+    """One `ray.remote` task per job (a fresh worker process each, `num_cpus` CPUs reserved).
 
-  address: an existing cluster ('auto', 'ray://host:10001', ...) or '' / None for a local
-  instance.  If Ray is already initialised (e.g. by a test or a notebook) that instance is
-  used and left running; otherwise the one started here is shut down by `close()`.
-  """
+    address: an existing cluster ('auto', 'ray://host:10001', ...) or '' / None for a local
+    instance.  If Ray is already initialised (e.g. by a test or a notebook) that instance is
+    used and left running; otherwise the one started here is shut down by `close()`.
+    """
 
-  def __init__(self, address=None, num_cpus=1):
-    try:
-      import ray
-    except ImportError as e:
-      raise RuntimeError('--backend ray needs Ray: pip install "ray[default]" '
-                         f'(or use --backend local): {e}') from None
-    if not num_cpus > 0:
-      raise ValueError(f'ray_num_cpus must be > 0, got {num_cpus!r}')
-    self._ray = ray
-    self._owns = not ray.is_initialized()
-    if self._owns:
-      ray.init(address=address or None, include_dashboard=False,
-               runtime_env={'env_vars': {'MUJOCO_GL': 'egl'}}, log_to_driver=False)
-    self._task = ray.remote(num_cpus=num_cpus, max_calls=1, max_retries=0)(run_job_captured)
-    self._running = {}  # ObjectRef -> job
+    def __init__(self, address=None, num_cpus=1):
+        try:
+            import ray
+        except ImportError as e:
+            raise RuntimeError(
+                f'--backend ray needs Ray: pip install "ray[default]" (or use --backend local): {e}'
+            ) from None
+        if not num_cpus > 0:
+            raise ValueError(f"ray_num_cpus must be > 0, got {num_cpus!r}")
+        self._ray = ray
+        self._owns = not ray.is_initialized()
+        if self._owns:
+            ray.init(
+                address=address or None,
+                include_dashboard=False,
+                runtime_env={"env_vars": {"MUJOCO_GL": "egl"}},
+                log_to_driver=False,
+            )
+        self._task = ray.remote(num_cpus=num_cpus, max_calls=1, max_retries=0)(run_job_captured)
+        self._running = {}  # ObjectRef -> job
 
-  def has_capacity(self):
-    return True  # Ray queues tasks until the cluster has the CPUs
+    def has_capacity(self):
+        return True  # Ray queues tasks until the cluster has the CPUs
 
-  def busy(self):
-    return bool(self._running)
+    def busy(self):
+        return bool(self._running)
 
-  def submit(self, job):
-    self._running[self._task.remote(job)] = job
+    def submit(self, job):
+        self._running[self._task.remote(job)] = job
 
-  def next_done(self):
-    ready, _ = self._ray.wait(list(self._running), num_returns=1)
-    job = self._running.pop(ready[0])
-    try:
-      outcome = self._ray.get(ready[0])
-    except Exception as e:  # noqa: BLE001 -- worker crash, lost node, ...
-      outcome = Outcome(False, error=last_lines(f'{type(e).__name__}: {e}'))
-    return job, outcome
+    def next_done(self):
+        ready, _ = self._ray.wait(list(self._running), num_returns=1)
+        job = self._running.pop(ready[0])
+        try:
+            outcome = self._ray.get(ready[0])
+        except Exception as e:  # noqa: BLE001 -- worker crash, lost node, ...
+            outcome = Outcome(False, error=last_lines(f"{type(e).__name__}: {e}"))
+        return job, outcome
 
-  def close(self):
-    for ref in self._running:
-      self._ray.cancel(ref, force=True)
-    self._running.clear()
-    if self._owns:
-      self._ray.shutdown()
+    def close(self):
+        for ref in self._running:
+            self._ray.cancel(ref, force=True)
+        self._running.clear()
+        if self._owns:
+            self._ray.shutdown()
 
 
-BACKENDS = ('local', 'ray')
+BACKENDS = ("local", "ray")
 
 
 def make_backend(name, concurrency=1, ray_address=None, ray_num_cpus=1):
-  """The backend called `name` (one of BACKENDS)."""
-  if name == 'local':
-    return LocalBackend(concurrency)
-  if name == 'ray':
-    return RayBackend(ray_address, ray_num_cpus)
-  raise ValueError(f'unknown backend {name!r}; valid: {BACKENDS}')
+    """The backend called `name` (one of BACKENDS)."""
+    if name == "local":
+        return LocalBackend(concurrency)
+    if name == "ray":
+        return RayBackend(ray_address, ray_num_cpus)
+    raise ValueError(f"unknown backend {name!r}; valid: {BACKENDS}")

@@ -36,7 +36,7 @@ import warnings
 from typing import Dict, List, Mapping, Sequence, Tuple
 
 # MUJOCO_GL must be set before dm_control is first imported (arm_suite imports it).
-os.environ.setdefault('MUJOCO_GL', 'egl')
+os.environ.setdefault("MUJOCO_GL", "egl")
 
 import numpy as np  # noqa: E402
 
@@ -45,50 +45,65 @@ from agents.files import write_json_atomic  # noqa: E402
 from analysis import figures, metrics, preprocessing, table  # noqa: E402
 from analysis import rollouts as rollouts_lib  # noqa: E402
 
-__all__ = ['EvaluationWarning', 'evaluate_workdir', 'evaluate_rollouts', 'load_metrics',
-           'fitts_from_cells', 'main', 'EVALUATION_DIR', 'NUMERIC_KEYS']
+__all__ = [
+    "EvaluationWarning",
+    "evaluate_workdir",
+    "evaluate_rollouts",
+    "load_metrics",
+    "fitts_from_cells",
+    "main",
+    "EVALUATION_DIR",
+    "NUMERIC_KEYS",
+]
 
-EVALUATION_DIR = 'evaluation'
-NUMERIC_KEYS = ('p_line', 'v_bell', 'u_triphasic', 'u_triphasic_pairs', 'movement_time',
-                'movement_time_std', 'success_rate')
+EVALUATION_DIR = "evaluation"
+NUMERIC_KEYS = (
+    "p_line",
+    "v_bell",
+    "u_triphasic",
+    "u_triphasic_pairs",
+    "movement_time",
+    "movement_time_std",
+    "success_rate",
+)
 """Top-level metrics.json keys that are numbers; `load_metrics` turns their nulls into NaN."""
 
 
 class EvaluationWarning(UserWarning):
-  """Warned for degenerate evaluations (no success, identical rollouts, a single rollout)."""
+    """Warned for degenerate evaluations (no success, identical rollouts, a single rollout)."""
 
 
 def _finite_or_none(value):
-  """JSON-safe copy: NaN/inf -> None, numpy scalars and arrays -> Python."""
-  if isinstance(value, Mapping):
-    return {str(k): _finite_or_none(v) for k, v in value.items()}
-  if isinstance(value, (list, tuple)):
-    return [_finite_or_none(v) for v in value]
-  if isinstance(value, np.ndarray):
-    return _finite_or_none(value.tolist())
-  if isinstance(value, (bool, np.bool_)):
-    return bool(value)
-  if isinstance(value, (int, np.integer)):
-    return int(value)
-  if isinstance(value, (float, np.floating)):
-    return float(value) if math.isfinite(value) else None
-  return value
+    """JSON-safe copy: NaN/inf -> None, numpy scalars and arrays -> Python."""
+    if isinstance(value, Mapping):
+        return {str(k): _finite_or_none(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite_or_none(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _finite_or_none(value.tolist())
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        return float(value) if math.isfinite(value) else None
+    return value
 
 
 def load_metrics(path) -> Dict:
-  """Reads a metrics.json (or `<workdir>/evaluation/metrics.json` given a workdir) and turns
-  the nulls of `NUMERIC_KEYS` back into NaN, so that `analysis.table` shows an invalid value
-  as '-' (None would mean 'not run', a blank cell)."""
-  path = os.fspath(path)
-  if os.path.isdir(path):
-    candidate = os.path.join(path, EVALUATION_DIR, 'metrics.json')
-    path = candidate if os.path.exists(candidate) else os.path.join(path, 'metrics.json')
-  with open(path) as f:
-    data = json.load(f)
-  for key in NUMERIC_KEYS:
-    if key in data and data[key] is None:
-      data[key] = float('nan')
-  return data
+    """Reads a metrics.json (or `<workdir>/evaluation/metrics.json` given a workdir) and turns
+    the nulls of `NUMERIC_KEYS` back into NaN, so that `analysis.table` shows an invalid value
+    as '-' (None would mean 'not run', a blank cell)."""
+    path = os.fspath(path)
+    if os.path.isdir(path):
+        candidate = os.path.join(path, EVALUATION_DIR, "metrics.json")
+        path = candidate if os.path.exists(candidate) else os.path.join(path, "metrics.json")
+    with open(path) as f:
+        data = json.load(f)
+    for key in NUMERIC_KEYS:
+        if key in data and data[key] is None:
+            data[key] = float("nan")
+    return data
 
 
 IDENTICAL_ATOL = 1e-6
@@ -97,296 +112,419 @@ gives noise-free rollouts that differ by ~1e-8 m of rounding, see analysis.rollo
 
 
 def _identical(signals: Sequence[np.ndarray]) -> bool:
-  first = signals[0]
-  return all(s.shape == first.shape and np.allclose(s, first, rtol=0.0, atol=IDENTICAL_ATOL)
-             for s in signals[1:])
+    first = signals[0]
+    return all(
+        s.shape == first.shape and np.allclose(s, first, rtol=0.0, atol=IDENTICAL_ATOL)
+        for s in signals[1:]
+    )
 
 
-def evaluate_rollouts(rollouts: rollouts_lib.Rollouts, outlier_factor: float = 1.5,
-                      num_points: int = 100) -> Tuple[Dict, Dict]:
-  """Preprocessing and metrics of collected rollouts (no files; warnings are emitted).
+def evaluate_rollouts(
+    rollouts: rollouts_lib.Rollouts, outlier_factor: float = 1.5, num_points: int = 100
+) -> Tuple[Dict, Dict]:
+    """Preprocessing and metrics of collected rollouts (no files; warnings are emitted).
 
-  Returns:
-    (results, arrays): results is the metrics dict (NaN for undefined values, see the module
-    docstring); arrays holds the mean rollout ('mean_hand_position' (P, 3), 'mean_speed' (P,),
-    'mean_activation' (P, 6), 'mean_command' (P, 6)), the 'normalised_speed' (N, P) of every
-    rollout, the 'keep' mask (N,) and the v_bell 'fit' (`metrics.GaussianFit`).
-  """
-  n = rollouts.num_rollouts
-  notes: List[str] = []
-  if n == 0:
-    raise ValueError('no rollouts to evaluate')
-  identical = False
-  if n == 1:
-    warnings.warn('a single rollout: the outlier filter keeps it and the mean is that '
-                  'rollout', EvaluationWarning, stacklevel=2)
-    notes.append('single rollout: no averaging')
-  elif _identical(rollouts.hand_position):
-    identical = True
-    warnings.warn(f'all {n} rollouts are identical (a deterministic policy on a noise-free '
-                  'model): the mean is that one rollout', EvaluationWarning, stacklevel=2)
-    notes.append(f'all {n} rollouts identical (deterministic policy, noise-free model): '
-                 'outlier filter skipped')
+    Returns:
+      (results, arrays): results is the metrics dict (NaN for undefined values, see the module
+      docstring); arrays holds the mean rollout ('mean_hand_position' (P, 3), 'mean_speed' (P,),
+      'mean_activation' (P, 6), 'mean_command' (P, 6)), the 'normalised_speed' (N, P) of every
+      rollout, the 'keep' mask (N,) and the v_bell 'fit' (`metrics.GaussianFit`).
+    """
+    n = rollouts.num_rollouts
+    notes: List[str] = []
+    if n == 0:
+        raise ValueError("no rollouts to evaluate")
+    identical = False
+    if n == 1:
+        warnings.warn(
+            "a single rollout: the outlier filter keeps it and the mean is that rollout",
+            EvaluationWarning,
+            stacklevel=2,
+        )
+        notes.append("single rollout: no averaging")
+    elif _identical(rollouts.hand_position):
+        identical = True
+        warnings.warn(
+            f"all {n} rollouts are identical (a deterministic policy on a noise-free "
+            "model): the mean is that one rollout",
+            EvaluationWarning,
+            stacklevel=2,
+        )
+        notes.append(
+            f"all {n} rollouts identical (deterministic policy, noise-free model): "
+            "outlier filter skipped"
+        )
 
-  # One stacked signal per rollout so that every channel is normalised, filtered and averaged
-  # with the same keep mask: hand position (3), speed (1), activation (6), command (6).  This
-  # is `preprocessing.mean_normalised_rollouts` step by step, except that identical rollouts
-  # skip the filter: their speed integrals differ only by float rounding (~1e-10 m), and
-  # Tukey's fences around an IQR of rounding noise would drop some of them at random.
-  stacked = [np.concatenate([p, v[:, None], a, c], axis=1) for p, v, a, c in zip(
-      rollouts.hand_position, rollouts.speed, rollouts.muscle_activation,
-      rollouts.muscle_command)]
-  normalised = preprocessing.normalise_rollouts(stacked, num_points)
-  integrals = preprocessing.speed_integrals(rollouts.speed, rollouts.dt)
-  if identical:
-    keep = np.isfinite(integrals)
-  else:
-    keep = preprocessing.remove_outliers(integrals, method='tukey', factor=outlier_factor)
-  mean = preprocessing.mean_of_kept(normalised, keep)
-  kept = int(keep.sum())
-  if kept == 0:
-    notes.append('no rollout kept by the outlier filter: metrics undefined')
-  mean_path, mean_speed = mean[:, 0:3], mean[:, 3]
-  mean_act, mean_cmd = mean[:, 4:10], mean[:, 10:16]
-  normalised_speed = normalised[:, :, 3]
+    # One stacked signal per rollout so that every channel is normalised, filtered and averaged
+    # with the same keep mask: hand position (3), speed (1), activation (6), command (6).  This
+    # is `preprocessing.mean_normalised_rollouts` step by step, except that identical rollouts
+    # skip the filter: their speed integrals differ only by float rounding (~1e-10 m), and
+    # Tukey's fences around an IQR of rounding noise would drop some of them at random.
+    stacked = [
+        np.concatenate([p, v[:, None], a, c], axis=1)
+        for p, v, a, c in zip(
+            rollouts.hand_position,
+            rollouts.speed,
+            rollouts.muscle_activation,
+            rollouts.muscle_command,
+        )
+    ]
+    normalised = preprocessing.normalise_rollouts(stacked, num_points)
+    integrals = preprocessing.speed_integrals(rollouts.speed, rollouts.dt)
+    if identical:
+        keep = np.isfinite(integrals)
+    else:
+        keep = preprocessing.remove_outliers(integrals, method="tukey", factor=outlier_factor)
+    mean = preprocessing.mean_of_kept(normalised, keep)
+    kept = int(keep.sum())
+    if kept == 0:
+        notes.append("no rollout kept by the outlier filter: metrics undefined")
+    mean_path, mean_speed = mean[:, 0:3], mean[:, 3]
+    mean_act, mean_cmd = mean[:, 4:10], mean[:, 10:16]
+    normalised_speed = normalised[:, :, 3]
 
-  start = np.asarray(arm_suite.START_HAND, float)[:2]
-  target = np.asarray(arm_suite.EVALUATION_TARGET, float)[:2]
-  p_line = metrics.straight_line_r2(mean_path[:, :2], start, target)
-  fit = metrics.fit_gaussian_profile(mean_speed, dt=1.0 / (num_points - 1))
-  pairs = metrics.triphasic_pairs(mean_act)
-  with warnings.catch_warnings():  # the same degenerate input already warned once above
-    warnings.simplefilter('ignore', metrics.MetricWarning)
-    phases = {name: metrics.phase_changes(mean_act[:, arm_suite.MUSCLES.index(ag)],
-                                          mean_act[:, arm_suite.MUSCLES.index(an)]).n_phases
-              for name, (ag, an) in metrics.PAIRS.items()}
-  if kept == 0:
-    u_triphasic, n_pairs = float('nan'), float('nan')
-  else:
-    u_triphasic, n_pairs = metrics.triphasic_score(pairs), int(sum(pairs.values()))
+    start = np.asarray(arm_suite.START_HAND, float)[:2]
+    target = np.asarray(arm_suite.EVALUATION_TARGET, float)[:2]
+    p_line = metrics.straight_line_r2(mean_path[:, :2], start, target)
+    fit = metrics.fit_gaussian_profile(mean_speed, dt=1.0 / (num_points - 1))
+    pairs = metrics.triphasic_pairs(mean_act)
+    with warnings.catch_warnings():  # the same degenerate input already warned once above
+        warnings.simplefilter("ignore", metrics.MetricWarning)
+        phases = {
+            name: metrics.phase_changes(
+                mean_act[:, arm_suite.MUSCLES.index(ag)], mean_act[:, arm_suite.MUSCLES.index(an)]
+            ).n_phases
+            for name, (ag, an) in metrics.PAIRS.items()
+        }
+    if kept == 0:
+        u_triphasic, n_pairs = float("nan"), float("nan")
+    else:
+        u_triphasic, n_pairs = metrics.triphasic_score(pairs), int(sum(pairs.values()))
 
-  success = np.asarray(rollouts.success, bool)
-  times = np.asarray(rollouts.movement_time, float)[success]
-  if times.size == 0:
-    warnings.warn(f'no rollout of {n} reached the target within the time limit: movement '
-                  'time undefined (NaN)', EvaluationWarning, stacklevel=2)
-    notes.append('no successful rollout: movement_time undefined')
-    mt, mt_std = float('nan'), float('nan')
-  else:
-    mt, mt_std = float(times.mean()), float(times.std())
+    success = np.asarray(rollouts.success, bool)
+    times = np.asarray(rollouts.movement_time, float)[success]
+    if times.size == 0:
+        warnings.warn(
+            f"no rollout of {n} reached the target within the time limit: movement "
+            "time undefined (NaN)",
+            EvaluationWarning,
+            stacklevel=2,
+        )
+        notes.append("no successful rollout: movement_time undefined")
+        mt, mt_std = float("nan"), float("nan")
+    else:
+        mt, mt_std = float(times.mean()), float(times.std())
 
-  results = dict(
-      p_line=p_line, v_bell=fit.r2,
-      v_bell_fit=dict(valid=fit.valid, reason=fit.reason, v_peak=fit.v_peak, mu=fit.mu,
-                      sigma=fit.sigma, onset=fit.onset, offset=fit.offset,
-                      time_unit='normalised'),
-      u_triphasic=u_triphasic, u_triphasic_pairs=n_pairs,
-      u_triphasic_per_pair={k: bool(v) for k, v in pairs.items()},
-      u_triphasic_phases=phases,
-      movement_time=mt, movement_time_std=mt_std,
-      success_rate=float(success.mean()), num_rollouts=n, num_kept=kept,
-      num_successful=int(success.sum()),
-      mean_speed_integral=float(integrals[keep].mean()) if kept else float('nan'),
-      notes=notes)
-  arrays = dict(mean_hand_position=mean_path, mean_speed=mean_speed, mean_activation=mean_act,
-                mean_command=mean_cmd, normalised_speed=normalised_speed, keep=keep, fit=fit)
-  return results, arrays
+    results = dict(
+        p_line=p_line,
+        v_bell=fit.r2,
+        v_bell_fit=dict(
+            valid=fit.valid,
+            reason=fit.reason,
+            v_peak=fit.v_peak,
+            mu=fit.mu,
+            sigma=fit.sigma,
+            onset=fit.onset,
+            offset=fit.offset,
+            time_unit="normalised",
+        ),
+        u_triphasic=u_triphasic,
+        u_triphasic_pairs=n_pairs,
+        u_triphasic_per_pair={k: bool(v) for k, v in pairs.items()},
+        u_triphasic_phases=phases,
+        movement_time=mt,
+        movement_time_std=mt_std,
+        success_rate=float(success.mean()),
+        num_rollouts=n,
+        num_kept=kept,
+        num_successful=int(success.sum()),
+        mean_speed_integral=float(integrals[keep].mean()) if kept else float("nan"),
+        notes=notes,
+    )
+    arrays = dict(
+        mean_hand_position=mean_path,
+        mean_speed=mean_speed,
+        mean_activation=mean_act,
+        mean_command=mean_cmd,
+        normalised_speed=normalised_speed,
+        keep=keep,
+        fit=fit,
+    )
+    return results, arrays
 
 
 def _write_figures(out_dir, rollouts, arrays, cell, results, title):
-  keep = arrays['keep']
-  shown = np.nonzero(keep)[0] if keep.any() else np.arange(rollouts.num_rollouts)
-  tolerance = arm_suite.tolerance_for_index(cell['index_of_difficulty'])
-  files = {}
-  files['hand_paths'] = figures.plot_hand_paths(
-      [rollouts.hand_position[i] for i in shown], arm_suite.START_HAND,
-      np.asarray(arm_suite.EVALUATION_TARGET)[:2], os.path.join(out_dir, 'hand_paths.png'),
-      mean_path=arrays['mean_hand_position'], target_radius=tolerance,
-      title=f'{title}: p_line R²={_fmt(results["p_line"])}')
-  files['velocity_profiles'] = figures.plot_velocity_profiles(
-      arrays['normalised_speed'][shown], os.path.join(out_dir, 'velocity_profiles.png'),
-      mean=arrays['mean_speed'], fit=arrays['fit'],
-      title=f'{title}: v_bell R²={_fmt(results["v_bell"])}')
-  files['muscle_patterns'] = figures.plot_muscle_patterns(
-      arrays['mean_activation'], os.path.join(out_dir, 'muscle_patterns.png'),
-      title=f'{title}: u_triphasic={_fmt(results["u_triphasic"], 0)}')
-  with warnings.catch_warnings():
-    warnings.simplefilter('ignore', metrics.MetricWarning)
-    md, csv_path = table.write_table([{**cell, **{k: results[k] for k in (
-        'p_line', 'v_bell', 'u_triphasic', 'u_triphasic_pairs', 'movement_time')}}],
-        os.path.join(out_dir, 'table.md'), os.path.join(out_dir, 'table.csv'))
-  files['table_md'], files['table_csv'] = md, csv_path
-  return {k: os.fspath(v) for k, v in files.items()}
+    keep = arrays["keep"]
+    shown = np.nonzero(keep)[0] if keep.any() else np.arange(rollouts.num_rollouts)
+    tolerance = arm_suite.tolerance_for_index(cell["index_of_difficulty"])
+    files = {}
+    files["hand_paths"] = figures.plot_hand_paths(
+        [rollouts.hand_position[i] for i in shown],
+        arm_suite.START_HAND,
+        np.asarray(arm_suite.EVALUATION_TARGET)[:2],
+        os.path.join(out_dir, "hand_paths.png"),
+        mean_path=arrays["mean_hand_position"],
+        target_radius=tolerance,
+        title=f"{title}: p_line R²={_fmt(results['p_line'])}",
+    )
+    files["velocity_profiles"] = figures.plot_velocity_profiles(
+        arrays["normalised_speed"][shown],
+        os.path.join(out_dir, "velocity_profiles.png"),
+        mean=arrays["mean_speed"],
+        fit=arrays["fit"],
+        title=f"{title}: v_bell R²={_fmt(results['v_bell'])}",
+    )
+    files["muscle_patterns"] = figures.plot_muscle_patterns(
+        arrays["mean_activation"],
+        os.path.join(out_dir, "muscle_patterns.png"),
+        title=f"{title}: u_triphasic={_fmt(results['u_triphasic'], 0)}",
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", metrics.MetricWarning)
+        md, csv_path = table.write_table(
+            [
+                {
+                    **cell,
+                    **{
+                        k: results[k]
+                        for k in (
+                            "p_line",
+                            "v_bell",
+                            "u_triphasic",
+                            "u_triphasic_pairs",
+                            "movement_time",
+                        )
+                    },
+                }
+            ],
+            os.path.join(out_dir, "table.md"),
+            os.path.join(out_dir, "table.csv"),
+        )
+    files["table_md"], files["table_csv"] = md, csv_path
+    return {k: os.fspath(v) for k, v in files.items()}
 
 
 def _fmt(value, decimals=2):
-  try:
-    value = float(value)
-  except (TypeError, ValueError):
-    return '-'
-  return f'{value:.{decimals}f}' if math.isfinite(value) else '-'
-
-
-def evaluate_workdir(workdir, num_rollouts: int = 1000, deterministic: bool = True,
-                     seed: int = 0, outlier_factor: float = 1.5, num_points: int = 100,
-                     video: bool = True, progress: bool = True) -> Dict:
-  """Evaluates the policy saved in `workdir` and writes `<workdir>/evaluation/`.
-
-  Args:
-    workdir: a training run directory (policy.npz and config.json, see `agents.train`).
-    num_rollouts: evaluation rollouts (the paper: 1000).
-    deterministic: act with the policy mean; False samples (rng seeded with `seed`).
-    seed: seeds the rollouts' execution noise (and sampling).
-    outlier_factor: Tukey fence width in IQRs for the speed-integral outlier filter.
-    num_points: points of normalised time.
-    video: also render rollout 0 to rollout.gif (~13 s of software rendering).
-    progress: tqdm bar over rollouts.
-
-  Returns:
-    The metrics dict written to metrics.json, with NaN (not None) for undefined values: env,
-    model, requirement, index_of_difficulty, p_line, v_bell (+ v_bell_fit), u_triphasic,
-    u_triphasic_pairs (count), u_triphasic_per_pair, u_triphasic_phases, movement_time,
-    movement_time_std, success_rate, num_rollouts, num_kept, num_successful, notes, warnings,
-    evaluation settings, files.  Degenerate input warns (EvaluationWarning, MetricWarning,
-    PreprocessingWarning) and gives NaN, never an exception.
-
-  Raises:
-    FileNotFoundError: the workdir holds no policy.
-  """
-  import agents  # deferred: the policy loader pulls in the agent package
-  policy = agents.load_policy(workdir)
-  env_name = policy.env_name
-  cell = arm_suite.parse_name(env_name)
-  out_dir = os.path.join(os.fspath(workdir), EVALUATION_DIR)
-  os.makedirs(out_dir, exist_ok=True)
-
-  with warnings.catch_warnings(record=True) as caught:
-    warnings.simplefilter('always')
-    rollouts = rollouts_lib.collect_rollouts(env_name, policy, num_rollouts=num_rollouts,
-                                             seed=seed, deterministic=deterministic,
-                                             progress=progress)
-    results, arrays = evaluate_rollouts(rollouts, outlier_factor, num_points)
-  seen = set()
-  messages = []
-  for w in caught:  # re-emit to the caller, once each, and keep them in metrics.json
-    key = (w.category, str(w.message))
-    if key in seen:
-      continue
-    seen.add(key)
-    messages.append(f'{w.category.__name__}: {w.message}')
-    warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
-
-  files = {'rollouts': os.path.join(out_dir, 'rollouts.npz')}
-  rollouts.save(files['rollouts'])
-  title = env_name
-  files.update(_write_figures(out_dir, rollouts, arrays, cell, results, title))
-  if video:
-    gif = os.path.join(out_dir, 'rollout.gif')
     try:
-      rollouts_lib.render_rollout_video(env_name, policy, gif, seed=seed,
-                                        deterministic=deterministic)
-      files['video'] = gif
-    except Exception as e:  # a missing GL backend must not lose the metrics
-      message = f'video not rendered ({type(e).__name__}: {e}); set MUJOCO_GL=egl or osmesa'
-      warnings.warn(message, EvaluationWarning, stacklevel=2)
-      messages.append(f'EvaluationWarning: {message}')
-      results['notes'].append('video not rendered')
+        value = float(value)
+    except (TypeError, ValueError):
+        return "-"
+    return f"{value:.{decimals}f}" if math.isfinite(value) else "-"
 
-  record = dict(
-      env=env_name, **cell, workdir=os.path.abspath(os.fspath(workdir)),
-      policy_steps=int(policy.steps), train_seed=policy.seed,
-      **results,
-      warnings=messages,
-      evaluation=dict(num_rollouts=int(num_rollouts), seed=int(seed),
-                      deterministic=bool(deterministic), outlier_method='tukey',
-                      outlier_factor=float(outlier_factor), num_points=int(num_points),
-                      time_limit=arm_suite.DEFAULT_TIME_LIMIT, dt=rollouts.dt,
-                      start=list(arm_suite.START_HAND), target=list(arm_suite.EVALUATION_TARGET),
-                      p_line_line='infinite line START_HAND -> EVALUATION_TARGET (x, y)',
-                      movement_time_over='all successful rollouts'),
-      files=files)
-  files['metrics'] = os.path.join(out_dir, 'metrics.json')
-  write_json_atomic(files['metrics'], _finite_or_none(record), allow_nan=False)
-  return record
+
+def evaluate_workdir(
+    workdir,
+    num_rollouts: int = 1000,
+    deterministic: bool = True,
+    seed: int = 0,
+    outlier_factor: float = 1.5,
+    num_points: int = 100,
+    video: bool = True,
+    progress: bool = True,
+) -> Dict:
+    """Evaluates the policy saved in `workdir` and writes `<workdir>/evaluation/`.
+
+    Args:
+      workdir: a training run directory (policy.npz and config.json, see `agents.train`).
+      num_rollouts: evaluation rollouts (the paper: 1000).
+      deterministic: act with the policy mean; False samples (rng seeded with `seed`).
+      seed: seeds the rollouts' execution noise (and sampling).
+      outlier_factor: Tukey fence width in IQRs for the speed-integral outlier filter.
+      num_points: points of normalised time.
+      video: also render rollout 0 to rollout.gif (~13 s of software rendering).
+      progress: tqdm bar over rollouts.
+
+    Returns:
+      The metrics dict written to metrics.json, with NaN (not None) for undefined values: env,
+      model, requirement, index_of_difficulty, p_line, v_bell (+ v_bell_fit), u_triphasic,
+      u_triphasic_pairs (count), u_triphasic_per_pair, u_triphasic_phases, movement_time,
+      movement_time_std, success_rate, num_rollouts, num_kept, num_successful, notes, warnings,
+      evaluation settings, files.  Degenerate input warns (EvaluationWarning, MetricWarning,
+      PreprocessingWarning) and gives NaN, never an exception.
+
+    Raises:
+      FileNotFoundError: the workdir holds no policy.
+    """
+    import agents  # deferred: the policy loader pulls in the agent package
+
+    policy = agents.load_policy(workdir)
+    env_name = policy.env_name
+    cell = arm_suite.parse_name(env_name)
+    out_dir = os.path.join(os.fspath(workdir), EVALUATION_DIR)
+    os.makedirs(out_dir, exist_ok=True)
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        rollouts = rollouts_lib.collect_rollouts(
+            env_name,
+            policy,
+            num_rollouts=num_rollouts,
+            seed=seed,
+            deterministic=deterministic,
+            progress=progress,
+        )
+        results, arrays = evaluate_rollouts(rollouts, outlier_factor, num_points)
+    seen = set()
+    messages = []
+    for w in caught:  # re-emit to the caller, once each, and keep them in metrics.json
+        key = (w.category, str(w.message))
+        if key in seen:
+            continue
+        seen.add(key)
+        messages.append(f"{w.category.__name__}: {w.message}")
+        warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+
+    files = {"rollouts": os.path.join(out_dir, "rollouts.npz")}
+    rollouts.save(files["rollouts"])
+    title = env_name
+    files.update(_write_figures(out_dir, rollouts, arrays, cell, results, title))
+    if video:
+        gif = os.path.join(out_dir, "rollout.gif")
+        try:
+            rollouts_lib.render_rollout_video(
+                env_name, policy, gif, seed=seed, deterministic=deterministic
+            )
+            files["video"] = gif
+        except Exception as e:  # a missing GL backend must not lose the metrics
+            message = f"video not rendered ({type(e).__name__}: {e}); set MUJOCO_GL=egl or osmesa"
+            warnings.warn(message, EvaluationWarning, stacklevel=2)
+            messages.append(f"EvaluationWarning: {message}")
+            results["notes"].append("video not rendered")
+
+    record = dict(
+        env=env_name,
+        **cell,
+        workdir=os.path.abspath(os.fspath(workdir)),
+        policy_steps=int(policy.steps),
+        train_seed=policy.seed,
+        **results,
+        warnings=messages,
+        evaluation=dict(
+            num_rollouts=int(num_rollouts),
+            seed=int(seed),
+            deterministic=bool(deterministic),
+            outlier_method="tukey",
+            outlier_factor=float(outlier_factor),
+            num_points=int(num_points),
+            time_limit=arm_suite.DEFAULT_TIME_LIMIT,
+            dt=rollouts.dt,
+            start=list(arm_suite.START_HAND),
+            target=list(arm_suite.EVALUATION_TARGET),
+            p_line_line="infinite line START_HAND -> EVALUATION_TARGET (x, y)",
+            movement_time_over="all successful rollouts",
+        ),
+        files=files,
+    )
+    files["metrics"] = os.path.join(out_dir, "metrics.json")
+    write_json_atomic(files["metrics"], _finite_or_none(record), allow_nan=False)
+    return record
 
 
 def fitts_from_cells(cell_metrics: Sequence[Mapping]) -> Dict[Tuple[str, str], Dict]:
-  """R_F and the Fitts line per (model, requirement) from per-cell metrics dicts.
+    """R_F and the Fitts line per (model, requirement) from per-cell metrics dicts.
 
-  Args:
-    cell_metrics: dicts with 'model', 'requirement', 'index_of_difficulty' and
-      'movement_time' (s; None / NaN = undefined and skipped), e.g. `evaluate_workdir`
-      results or `load_metrics` of their metrics.json.  Several dicts for one ID (e.g. one per
-      seed) each count as a point.
+    Args:
+      cell_metrics: dicts with 'model', 'requirement', 'index_of_difficulty' and
+        'movement_time' (s; None / NaN = undefined and skipped), e.g. `evaluate_workdir`
+        results or `load_metrics` of their metrics.json.  Several dicts for one ID (e.g. one per
+        seed) each count as a point.
 
-  Returns:
-    {(model, requirement): {'R_F': r, 'a': intercept s, 'b': slope s/bit,
-    'ids': [...], 'movement_times': [...]}} over the points with a finite movement time.
-    R_F needs 3 points and the fit 2 (`metrics.fitts_correlation` / `fitts_fit`), otherwise
-    NaN with a MetricWarning.
-  """
-  groups: Dict[Tuple[str, str], List[Tuple[float, float]]] = {}
-  for cell in cell_metrics:
-    key = (cell['model'], cell['requirement'])
-    mt = cell.get('movement_time')
-    points = groups.setdefault(key, [])
-    if mt is None or not math.isfinite(float(mt)):
-      continue
-    points.append((float(cell['index_of_difficulty']), float(mt)))
-  out = {}
-  for key, points in groups.items():
-    points.sort()
-    ids = [p[0] for p in points]
-    mts = [p[1] for p in points]
-    r = metrics.fitts_correlation(ids, mts)
-    a, b = metrics.fitts_fit(ids, mts)
-    out[key] = {'R_F': r, 'a': a, 'b': b, 'ids': ids, 'movement_times': mts}
-  return out
+    Returns:
+      {(model, requirement): {'R_F': r, 'a': intercept s, 'b': slope s/bit,
+      'ids': [...], 'movement_times': [...]}} over the points with a finite movement time.
+      R_F needs 3 points and the fit 2 (`metrics.fitts_correlation` / `fitts_fit`), otherwise
+      NaN with a MetricWarning.
+    """
+    groups: Dict[Tuple[str, str], List[Tuple[float, float]]] = {}
+    for cell in cell_metrics:
+        key = (cell["model"], cell["requirement"])
+        mt = cell.get("movement_time")
+        points = groups.setdefault(key, [])
+        if mt is None or not math.isfinite(float(mt)):
+            continue
+        points.append((float(cell["index_of_difficulty"]), float(mt)))
+    out = {}
+    for key, points in groups.items():
+        points.sort()
+        ids = [p[0] for p in points]
+        mts = [p[1] for p in points]
+        r = metrics.fitts_correlation(ids, mts)
+        a, b = metrics.fitts_fit(ids, mts)
+        out[key] = {"R_F": r, "a": a, "b": b, "ids": ids, "movement_times": mts}
+    return out
 
 
 def _define_flags():
-  """Defines the CLI flags on absl's global FLAGS, skipping names another module (e.g.
-  agents.train's --seed, --workdir, --progress) already defined with the same meaning."""
-  from absl import flags
-  definitions = (
-      (flags.DEFINE_string, 'workdir', None, 'training run directory with policy.npz'),
-      (flags.DEFINE_integer, 'rollouts', 1000, 'evaluation rollouts'),
-      (flags.DEFINE_bool, 'sample', False, 'sample actions instead of the policy mean'),
-      (flags.DEFINE_integer, 'seed', 0, 'seed of the rollouts (execution noise, sampling)'),
-      (flags.DEFINE_bool, 'video', True, 'render rollout.gif (--novideo to skip)'),
-      (flags.DEFINE_bool, 'progress', True, 'show a progress bar'),
-      (flags.DEFINE_float, 'outlier_factor', 1.5, 'Tukey fence width in IQRs'),
-      (flags.DEFINE_integer, 'points', 100, 'points of normalised time'),
-  )
-  for define, name, default, help_text in definitions:
-    if name not in flags.FLAGS:
-      define(name, default, help_text)
-  return flags.FLAGS
+    """Defines the CLI flags on absl's global FLAGS, skipping names another module (e.g.
+    agents.train's --seed, --workdir, --progress) already defined with the same meaning."""
+    from absl import flags
+
+    definitions = (
+        (flags.DEFINE_string, "workdir", None, "training run directory with policy.npz"),
+        (flags.DEFINE_integer, "rollouts", 1000, "evaluation rollouts"),
+        (flags.DEFINE_bool, "sample", False, "sample actions instead of the policy mean"),
+        (flags.DEFINE_integer, "seed", 0, "seed of the rollouts (execution noise, sampling)"),
+        (flags.DEFINE_bool, "video", True, "render rollout.gif (--novideo to skip)"),
+        (flags.DEFINE_bool, "progress", True, "show a progress bar"),
+        (flags.DEFINE_float, "outlier_factor", 1.5, "Tukey fence width in IQRs"),
+        (flags.DEFINE_integer, "points", 100, "points of normalised time"),
+    )
+    for define, name, default, help_text in definitions:
+        if name not in flags.FLAGS:
+            define(name, default, help_text)
+    return flags.FLAGS
 
 
 def main(argv=None):
-  """Console entry point (`arm-evaluate`, `python -m analysis.evaluate`)."""
-  from absl import app
-  from agents import cli
-  FLAGS = _define_flags()
+    """Console entry point (`arm-evaluate`, `python -m analysis.evaluate`)."""
+    from absl import app
+    from agents import cli
 
-  def body():
-    if not FLAGS.workdir:
-      raise app.UsageError('--workdir is required')
-    workdir = FLAGS.workdir
-    seed = 0 if FLAGS.seed is None else FLAGS.seed
-    record = evaluate_workdir(workdir, num_rollouts=FLAGS.rollouts,
-                              deterministic=not FLAGS.sample, seed=seed,
-                              outlier_factor=FLAGS.outlier_factor, num_points=FLAGS.points,
-                              video=FLAGS.video, progress=FLAGS.progress)
-    out_dir = os.path.join(workdir, EVALUATION_DIR)
-    print(f'wrote {out_dir}/: ' + ', '.join(sorted(os.path.basename(p)
-                                                   for p in record['files'].values())))
-    print(json.dumps(_finite_or_none({k: record[k] for k in (
-        'env', 'p_line', 'v_bell', 'u_triphasic', 'u_triphasic_pairs', 'movement_time',
-        'success_rate', 'num_rollouts', 'num_kept')})))
-  cli.run(__name__, _define_flags, body, (FileNotFoundError, ValueError), argv)
+    FLAGS = _define_flags()
+
+    def body():
+        if not FLAGS.workdir:
+            raise app.UsageError("--workdir is required")
+        workdir = FLAGS.workdir
+        seed = 0 if FLAGS.seed is None else FLAGS.seed
+        record = evaluate_workdir(
+            workdir,
+            num_rollouts=FLAGS.rollouts,
+            deterministic=not FLAGS.sample,
+            seed=seed,
+            outlier_factor=FLAGS.outlier_factor,
+            num_points=FLAGS.points,
+            video=FLAGS.video,
+            progress=FLAGS.progress,
+        )
+        out_dir = os.path.join(workdir, EVALUATION_DIR)
+        print(
+            f"wrote {out_dir}/: "
+            + ", ".join(sorted(os.path.basename(p) for p in record["files"].values()))
+        )
+        print(
+            json.dumps(
+                _finite_or_none(
+                    {
+                        k: record[k]
+                        for k in (
+                            "env",
+                            "p_line",
+                            "v_bell",
+                            "u_triphasic",
+                            "u_triphasic_pairs",
+                            "movement_time",
+                            "success_rate",
+                            "num_rollouts",
+                            "num_kept",
+                        )
+                    }
+                )
+            )
+        )
+
+    cli.run(__name__, _define_flags, body, (FileNotFoundError, ValueError), argv)
 
 
-if __name__ == '__main__':
-  main()
+if __name__ == "__main__":
+    main()

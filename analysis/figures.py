@@ -9,6 +9,7 @@ forward.  Hand paths are drawn with forward to the right and up upward, i.e. hor
 y, vertical = -x; ``raw=True`` draws the model coordinates as they are (horizontal = x,
 vertical = y).  (T, 3) paths use their first two coordinates (the arm moves in z = 0).
 """
+
 from __future__ import annotations
 
 import pathlib
@@ -22,11 +23,16 @@ from matplotlib.patches import Circle
 
 from analysis import metrics
 
-__all__ = ["to_plot_frame", "plot_hand_paths", "plot_velocity_profiles",
-           "plot_muscle_patterns", "plot_fitts"]
+__all__ = [
+    "to_plot_frame",
+    "plot_hand_paths",
+    "plot_velocity_profiles",
+    "plot_muscle_patterns",
+    "plot_fitts",
+]
 
-AGONIST_COLOUR = "tab:blue"     # the paper's figures: blue = agonist
-ANTAGONIST_COLOUR = "tab:red"   # red = antagonist
+AGONIST_COLOUR = "tab:blue"  # the paper's figures: blue = agonist
+ANTAGONIST_COLOUR = "tab:red"  # red = antagonist
 
 
 def _new_figure(size=(5.0, 4.0)) -> Figure:
@@ -58,9 +64,17 @@ def to_plot_frame(points, raw: bool = False) -> np.ndarray:
     return np.stack([xy[..., 1], -xy[..., 0]], axis=-1)
 
 
-def plot_hand_paths(paths: Sequence, start, target, path, mean_path=None,
-                    target_radius: Optional[float] = None, raw: bool = False,
-                    title: Optional[str] = None, max_paths: int = 200) -> pathlib.Path:
+def plot_hand_paths(
+    paths: Sequence,
+    start,
+    target,
+    path,
+    mean_path=None,
+    target_radius: Optional[float] = None,
+    raw: bool = False,
+    title: Optional[str] = None,
+    max_paths: int = 200,
+) -> pathlib.Path:
     """Hand paths with the start, the target and the straight start-target line.
 
     Args:
@@ -100,9 +114,15 @@ def plot_hand_paths(paths: Sequence, start, target, path, mean_path=None,
     return _save(fig, path)
 
 
-def plot_velocity_profiles(speeds, path, mean=None, fit: Optional[metrics.GaussianFit] = None,
-                           time=None, title: Optional[str] = None,
-                           max_profiles: int = 200) -> pathlib.Path:
+def plot_velocity_profiles(
+    speeds,
+    path,
+    mean=None,
+    fit: Optional[metrics.GaussianFit] = None,
+    time=None,
+    title: Optional[str] = None,
+    max_profiles: int = 200,
+) -> pathlib.Path:
     """Time-normalised speed profiles, their mean and the fitted Gaussian (dashed, as in the
     paper).
 
@@ -132,8 +152,14 @@ def plot_velocity_profiles(speeds, path, mean=None, fit: Optional[metrics.Gaussi
     ax.plot(t, m, color="k", lw=2.0, label="mean")
     if fit is not None and fit.valid:
         tw = fit.window_time
-        ax.plot(tw, fit.evaluate(tw), "--", color="tab:red", lw=1.5,
-                label=f"Gaussian fit, R²={fit.r2:.2f}")
+        ax.plot(
+            tw,
+            fit.evaluate(tw),
+            "--",
+            color="tab:red",
+            lw=1.5,
+            label=f"Gaussian fit, R²={fit.r2:.2f}",
+        )
     ax.set_xlabel("normalised time" if time is None else "time (s)")
     ax.set_ylabel("hand speed (m/s)")
     ax.legend(loc="best", fontsize=7)
@@ -142,9 +168,15 @@ def plot_velocity_profiles(speeds, path, mean=None, fit: Optional[metrics.Gaussi
     return _save(fig, path)
 
 
-def plot_muscle_patterns(activations, path, muscles: Sequence[str] = metrics.MUSCLES,
-                         time=None, mark_phases: bool = True, title: Optional[str] = None,
-                         **phase_kwargs) -> pathlib.Path:
+def plot_muscle_patterns(
+    activations,
+    path,
+    muscles: Sequence[str] = metrics.MUSCLES,
+    time=None,
+    mark_phases: bool = True,
+    title: Optional[str] = None,
+    **phase_kwargs,
+) -> pathlib.Path:
     """Muscle activations of the three agonist-antagonist pairs, one subplot each (S, B, E),
     agonist (flexor, blue) against antagonist (extensor, red), as in the paper's figure.
 
@@ -186,8 +218,13 @@ def plot_muscle_patterns(activations, path, muscles: Sequence[str] = metrics.MUS
     return _save(fig, path)
 
 
-def plot_fitts(ids, movement_times, path, fit: Optional[Tuple[float, float]] = None,
-               title: Optional[str] = None) -> pathlib.Path:
+def plot_fitts(
+    ids,
+    movement_times,
+    path,
+    fit: Optional[Tuple[float, float]] = None,
+    title: Optional[str] = None,
+) -> pathlib.Path:
     """Movement time against index of difficulty with the Fitts line.
 
     Args:
@@ -201,8 +238,9 @@ def plot_fitts(ids, movement_times, path, fit: Optional[Tuple[float, float]] = N
     x = np.asarray(ids, dtype=float)
     y = np.asarray(movement_times, dtype=float)
     if x.ndim != 1 or x.shape != y.shape:
-        raise ValueError(f"ids and movement_times must both have shape (N,), got {x.shape} "
-                         f"and {y.shape}")
+        raise ValueError(
+            f"ids and movement_times must both have shape (N,), got {x.shape} and {y.shape}"
+        )
     finite = np.isfinite(x) & np.isfinite(y)
     levels = np.unique(x[finite])
     means = np.array([y[finite][x[finite] == lv].mean() for lv in levels])

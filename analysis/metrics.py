@@ -11,6 +11,7 @@ All functions are pure.  Degenerate data (too short, constant, non-finite, a sin
 never raises: it warns with ``MetricWarning`` and returns NaN (or False / an empty pattern).
 Wrong shapes raise ``ValueError`` naming the expected shape.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -59,6 +60,7 @@ def _warn(message: str) -> None:
 # p_line
 # --------------------------------------------------------------------------------------------
 
+
 def straight_line_r2(path, start, target, segment: bool = False) -> float:
     """p_line: R^2 of the hand path against the straight line from start to target.
 
@@ -99,8 +101,9 @@ def straight_line_r2(path, start, target, segment: bool = False) -> float:
     g = np.asarray(target, dtype=float)
     for name, v in (("start", s), ("target", g)):
         if v.shape != (dim,):
-            raise ValueError(f"{name} must have shape ({dim},) to match path (T, {dim}), "
-                             f"got shape {v.shape}")
+            raise ValueError(
+                f"{name} must have shape ({dim},) to match path (T, {dim}), got shape {v.shape}"
+            )
     if p.shape[0] < 2:
         _warn(f"straight_line_r2: need at least 2 path samples, got {p.shape[0]}; NaN")
         return float("nan")
@@ -118,7 +121,7 @@ def straight_line_r2(path, start, target, segment: bool = False) -> float:
     if segment:
         along = np.clip(along, 0.0, length)
     residual = rel - along[:, None] * u[None, :]
-    ss_res = float(np.sum(residual ** 2))
+    ss_res = float(np.sum(residual**2))
     ss_tot = float(np.sum((p - p.mean(axis=0)) ** 2))
     if ss_tot == 0.0:
         _warn("straight_line_r2: the path does not move (zero spread); NaN")
@@ -129,6 +132,7 @@ def straight_line_r2(path, start, target, segment: bool = False) -> float:
 # --------------------------------------------------------------------------------------------
 # v_bell
 # --------------------------------------------------------------------------------------------
+
 
 @dataclasses.dataclass(frozen=True)
 class GaussianFit:
@@ -143,6 +147,7 @@ class GaussianFit:
       r2: coefficient of determination on the window samples.
       dt: sample interval, s.
     """
+
     valid: bool
     reason: str
     v_peak: float
@@ -169,12 +174,13 @@ class GaussianFit:
 
 
 def _gaussian(t, v_peak, mu, sigma):
-    return v_peak * np.exp(-((t - mu) ** 2) / (2.0 * sigma ** 2))
+    return v_peak * np.exp(-((t - mu) ** 2) / (2.0 * sigma**2))
 
 
 def _invalid_fit(reason, v_peak=np.nan, onset=0, offset=-1, dt=np.nan):
-    return GaussianFit(False, reason, float(v_peak), np.nan, np.nan, int(onset), int(offset),
-                       np.nan, float(dt))
+    return GaussianFit(
+        False, reason, float(v_peak), np.nan, np.nan, int(onset), int(offset), np.nan, float(dt)
+    )
 
 
 def fit_gaussian_profile(speed, dt: float, threshold: float = 0.1) -> GaussianFit:
@@ -224,8 +230,10 @@ def fit_gaussian_profile(speed, dt: float, threshold: float = 0.1) -> GaussianFi
         _warn("fit_gaussian_profile: speed contains non-finite values; invalid")
         return _invalid_fit("non_finite", dt=dt)
     if np.any(v < 0):
-        _warn("fit_gaussian_profile: speed has negative samples (a signed velocity?); "
-              "using it as given")
+        _warn(
+            "fit_gaussian_profile: speed has negative samples (a signed velocity?); "
+            "using it as given"
+        )
     peak, onset, offset, falls_before, falls_after = _window_around_peak(v, threshold)
     v_peak = float(v[peak])
     if v_peak <= 0:
@@ -235,25 +243,34 @@ def fit_gaussian_profile(speed, dt: float, threshold: float = 0.1) -> GaussianFi
         return _invalid_fit("no_onset", v_peak, onset, offset, dt)
     if not falls_after:
         return _invalid_fit("no_offset", v_peak, onset, offset, dt)
-    y = v[onset:offset + 1]
+    y = v[onset : offset + 1]
     if y.size < 3:
-        _warn(f"fit_gaussian_profile: only {y.size} samples above {threshold:g} of the peak; "
-              "cannot fit two parameters; invalid")
+        _warn(
+            f"fit_gaussian_profile: only {y.size} samples above {threshold:g} of the peak; "
+            "cannot fit two parameters; invalid"
+        )
         return _invalid_fit("window_too_short", v_peak, onset, offset, dt)
     t = np.arange(onset, offset + 1) * dt
     span = (offset - onset + 1) * dt
     area = float(np.trapezoid(y, dx=dt))
     mu_bounds = (t[0] - span, t[-1] + span)
     sigma_bounds = (span / 1000.0, 10.0 * span)
-    p0 = (float(np.clip(peak * dt, *mu_bounds)),
-          float(np.clip(area / (v_peak * np.sqrt(2 * np.pi)), *sigma_bounds)))
+    p0 = (
+        float(np.clip(peak * dt, *mu_bounds)),
+        float(np.clip(area / (v_peak * np.sqrt(2 * np.pi)), *sigma_bounds)),
+    )
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", optimize.OptimizeWarning)
             (mu, sigma), _ = optimize.curve_fit(
-                lambda tt, m, s: _gaussian(tt, v_peak, m, s), t, y, p0=p0,
+                lambda tt, m, s: _gaussian(tt, v_peak, m, s),
+                t,
+                y,
+                p0=p0,
                 bounds=([mu_bounds[0], sigma_bounds[0]], [mu_bounds[1], sigma_bounds[1]]),
-                method="trf", maxfev=10000)
+                method="trf",
+                maxfev=10000,
+            )
     except (RuntimeError, ValueError) as err:  # no convergence / numerical failure
         _warn(f"fit_gaussian_profile: the fit failed ({err}); invalid")
         return _invalid_fit("fit_failed", v_peak, onset, offset, dt)
@@ -262,7 +279,7 @@ def fit_gaussian_profile(speed, dt: float, threshold: float = 0.1) -> GaussianFi
     if sst == 0.0:
         _warn("fit_gaussian_profile: constant speed in the window; R^2 undefined; invalid")
         return _invalid_fit("constant_window", v_peak, onset, offset, dt)
-    r2 = 1.0 - float(np.sum(resid ** 2)) / sst
+    r2 = 1.0 - float(np.sum(resid**2)) / sst
     return GaussianFit(True, "", v_peak, float(mu), float(sigma), onset, offset, r2, float(dt))
 
 
@@ -285,6 +302,7 @@ def bell_shape_r2(speed, dt: float, threshold: float = 0.1) -> float:
 # u_triphasic
 # --------------------------------------------------------------------------------------------
 
+
 @dataclasses.dataclass(frozen=True)
 class PhasePattern:
     """Phases of one agonist-antagonist pair, from ``phase_changes``.
@@ -299,6 +317,7 @@ class PhasePattern:
       delta_max: the largest slope difference over the exchange steps (NaN when there is
         none), per sample.
     """
+
     phases: Tuple[int, ...]
     change_indices: Tuple[int, ...]
     leader: int
@@ -322,9 +341,15 @@ def _moving_average(x: np.ndarray, window: int) -> np.ndarray:
     return np.convolve(padded, kernel, mode="valid")
 
 
-def phase_changes(agonist, antagonist, rel_threshold: float = 0.25,
-                  abs_threshold: float = 1.5e-3, direction_tolerance: float = 0.05,
-                  order: str = "auto", smooth: int = 1) -> PhasePattern:
+def phase_changes(
+    agonist,
+    antagonist,
+    rel_threshold: float = 0.25,
+    abs_threshold: float = 1.5e-3,
+    direction_tolerance: float = 0.05,
+    order: str = "auto",
+    smooth: int = 1,
+) -> PhasePattern:
     """Phases of an agonist-antagonist activation pair (the u_triphasic analysis).
 
     Paper: "evaluating if muscle activation slopes exchange directions and by the threshold
@@ -376,8 +401,9 @@ def phase_changes(agonist, antagonist, rel_threshold: float = 0.25,
     a = np.asarray(agonist, dtype=float)
     b = np.asarray(antagonist, dtype=float)
     if a.ndim != 1 or b.ndim != 1 or a.shape != b.shape:
-        raise ValueError(f"agonist and antagonist must both have shape (T,), got {a.shape} "
-                         f"and {b.shape}")
+        raise ValueError(
+            f"agonist and antagonist must both have shape (T,), got {a.shape} and {b.shape}"
+        )
     if order not in ("auto", "given"):
         raise ValueError(f"order must be 'auto' or 'given', got {order!r}")
     if int(smooth) != smooth or smooth < 1:
@@ -413,8 +439,8 @@ def phase_changes(agonist, antagonist, rel_threshold: float = 0.25,
         leader = 0
     else:
         end = int(steps[0]) + 1 if steps.size else a.size - 1
-        rise_a = float(np.max(a[:end + 1]) - a[0])
-        rise_b = float(np.max(b[:end + 1]) - b[0])
+        rise_a = float(np.max(a[: end + 1]) - a[0])
+        rise_b = float(np.max(b[: end + 1]) - b[0])
         leader = 1 if rise_b > rise_a else 0
     phases = [leader]
     changes = []
@@ -441,8 +467,7 @@ def is_triphasic(agonist, antagonist, **kwargs) -> bool:
     return phase_changes(agonist, antagonist, **kwargs).triphasic
 
 
-def triphasic_pairs(activations, muscles: Sequence[str] = MUSCLES,
-                    **kwargs) -> Dict[str, bool]:
+def triphasic_pairs(activations, muscles: Sequence[str] = MUSCLES, **kwargs) -> Dict[str, bool]:
     """``is_triphasic`` for each agonist-antagonist pair of the arm.
 
     Pairs (``PAIRS``): S = (SF, SE) monoarticular shoulder, B = (BF, BE) biarticular,
@@ -463,14 +488,18 @@ def triphasic_pairs(activations, muscles: Sequence[str] = MUSCLES,
     x = np.asarray(activations, dtype=float)
     muscles = tuple(muscles)
     if x.ndim != 2 or x.shape[1] != len(muscles):
-        raise ValueError(f"activations must have shape (T, {len(muscles)}) with columns "
-                         f"{muscles}, got shape {x.shape}")
+        raise ValueError(
+            f"activations must have shape (T, {len(muscles)}) with columns "
+            f"{muscles}, got shape {x.shape}"
+        )
     missing = [m for pair in PAIRS.values() for m in pair if m not in muscles]
     if missing:
         raise ValueError(f"muscles {muscles} lack {missing}; need {sorted(MUSCLES)}")
     col = {m: i for i, m in enumerate(muscles)}
-    return {name: is_triphasic(x[:, col[ag]], x[:, col[an]], **kwargs)
-            for name, (ag, an) in PAIRS.items()}
+    return {
+        name: is_triphasic(x[:, col[ag]], x[:, col[an]], **kwargs)
+        for name, (ag, an) in PAIRS.items()
+    }
 
 
 def triphasic_score(pairs: Mapping[str, bool]) -> int:
@@ -487,12 +516,15 @@ def triphasic_score(pairs: Mapping[str, bool]) -> int:
 # R_F
 # --------------------------------------------------------------------------------------------
 
+
 def _fitts_inputs(index_of_difficulty, movement_time, min_points: int, name: str):
     x = np.asarray(index_of_difficulty, dtype=float)
     y = np.asarray(movement_time, dtype=float)
     if x.ndim != 1 or y.ndim != 1 or x.shape != y.shape:
-        raise ValueError(f"index_of_difficulty and movement_time must both have shape (N,), "
-                         f"got {x.shape} and {y.shape}")
+        raise ValueError(
+            f"index_of_difficulty and movement_time must both have shape (N,), "
+            f"got {x.shape} and {y.shape}"
+        )
     finite = np.isfinite(x) & np.isfinite(y)
     if not finite.all():
         _warn(f"{name}: dropping {int((~finite).sum())} non-finite (ID, MT) pairs")

@@ -9,6 +9,7 @@ muscle pairs triphasic" is the paper's asterisk on u_triphasic.
 The file is read through ``importlib.resources`` relative to this package, so it works from
 an installed wheel and never reads outside the package.
 """
+
 from __future__ import annotations
 
 import csv
@@ -17,8 +18,17 @@ import io
 from importlib import resources
 from typing import Dict, Optional, Tuple, Union
 
-__all__ = ["MODELS", "REQUIREMENTS", "IDS", "METRICS", "PER_ID_METRICS", "paper_table",
-           "paper_value", "paper_note", "normalise_requirement"]
+__all__ = [
+    "MODELS",
+    "REQUIREMENTS",
+    "IDS",
+    "METRICS",
+    "PER_ID_METRICS",
+    "paper_table",
+    "paper_value",
+    "paper_note",
+    "normalise_requirement",
+]
 
 MODELS = ("baseline", "execution_noise", "optimality_principles", "hybrid")
 REQUIREMENTS = ("pos", "pos_vel", "pos_vel_acc")
@@ -38,16 +48,21 @@ def normalise_requirement(requirement: str) -> str:
 @functools.lru_cache(maxsize=1)
 def paper_table() -> Dict[Key, Tuple[Optional[float], str]]:
     """All cells: {(metric, requirement, model, ID or 'all'): (value or None, note)}."""
-    text = resources.files("analysis").joinpath("data", "paper_table1.csv").read_text(
-        encoding="utf-8")
+    text = (
+        resources.files("analysis").joinpath("data", "paper_table1.csv").read_text(encoding="utf-8")
+    )
     table: Dict[Key, Tuple[Optional[float], str]] = {}
     for row in csv.DictReader(io.StringIO(text)):
         raw_id = row["index_of_difficulty"].strip()
         index: Union[int, str] = "all" if raw_id == "all" else int(raw_id)
         raw = row["value"].strip()
         value = None if raw in ("", "-") else float(raw)
-        key = (row["metric"].strip(), normalise_requirement(row["requirement"]),
-               row["model"].strip(), index)
+        key = (
+            row["metric"].strip(),
+            normalise_requirement(row["requirement"]),
+            row["model"].strip(),
+            index,
+        )
         table[key] = (value, (row.get("note") or "").strip())
     return table
 
@@ -63,13 +78,15 @@ def _key(metric: str, requirement: str, model: str, index_of_difficulty) -> Key:
     if metric == "R_F":
         return metric, requirement, model, "all"
     if index_of_difficulty is None or int(index_of_difficulty) not in IDS:
-        raise ValueError(f"index_of_difficulty must be one of {IDS} for {metric}, got "
-                         f"{index_of_difficulty!r}")
+        raise ValueError(
+            f"index_of_difficulty must be one of {IDS} for {metric}, got {index_of_difficulty!r}"
+        )
     return metric, requirement, model, int(index_of_difficulty)
 
 
-def paper_value(metric: str, requirement: str, model: str,
-                index_of_difficulty: Optional[int] = None) -> Optional[float]:
+def paper_value(
+    metric: str, requirement: str, model: str, index_of_difficulty: Optional[int] = None
+) -> Optional[float]:
     """The paper's Table I value, or None for an invalid cell (the paper's "-").
 
     Args:
@@ -82,7 +99,8 @@ def paper_value(metric: str, requirement: str, model: str,
     return paper_table()[_key(metric, requirement, model, index_of_difficulty)][0]
 
 
-def paper_note(metric: str, requirement: str, model: str,
-               index_of_difficulty: Optional[int] = None) -> str:
+def paper_note(
+    metric: str, requirement: str, model: str, index_of_difficulty: Optional[int] = None
+) -> str:
     """The transcription note of a cell ('' when none)."""
     return paper_table()[_key(metric, requirement, model, index_of_difficulty)][1]

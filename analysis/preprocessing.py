@@ -23,6 +23,7 @@ Choices made here (record in BUILD_NOTES.md):
 - The outlier statistic is the integral of speed over real time, ``trapezoid(speed, dx=dt)``
   in metres: the hand's path length.
 """
+
 from __future__ import annotations
 
 import warnings
@@ -69,7 +70,7 @@ def _window_around_peak(speed: np.ndarray, threshold: float):
     level = threshold * speed[peak]
     below = speed <= level
     before = np.nonzero(below[:peak])[0]
-    after = np.nonzero(below[peak + 1:])[0]
+    after = np.nonzero(below[peak + 1 :])[0]
     falls_before = before.size > 0
     falls_after = after.size > 0
     onset = int(before[-1]) + 1 if falls_before else 0
@@ -109,8 +110,9 @@ def movement_window(speed, threshold: float = 0.1) -> Tuple[int, int]:
     return onset, offset
 
 
-def time_normalise(signal, onset: Optional[int] = None, offset: Optional[int] = None,
-                   num_points: int = 100) -> np.ndarray:
+def time_normalise(
+    signal, onset: Optional[int] = None, offset: Optional[int] = None, num_points: int = 100
+) -> np.ndarray:
     """Linearly resample ``signal[onset:offset + 1]`` onto ``num_points`` points.
 
     Definition: sample i (onset <= i <= offset) sits at normalised time
@@ -143,9 +145,8 @@ def time_normalise(signal, onset: Optional[int] = None, offset: Optional[int] = 
     onset = 0 if onset is None else int(onset)
     offset = T - 1 if offset is None else int(offset)
     if not (0 <= onset <= offset < T):
-        raise ValueError(f"need 0 <= onset <= offset < T = {T}, got onset={onset}, "
-                         f"offset={offset}")
-    seg = x[onset:offset + 1]
+        raise ValueError(f"need 0 <= onset <= offset < T = {T}, got onset={onset}, offset={offset}")
+    seg = x[onset : offset + 1]
     trailing = seg.shape[1:]
     flat = seg.reshape(seg.shape[0], -1)
     if not np.all(np.isfinite(flat)):
@@ -161,8 +162,9 @@ def time_normalise(signal, onset: Optional[int] = None, offset: Optional[int] = 
     return out.reshape((num_points,) + trailing)
 
 
-def normalise_rollouts(rollouts: Sequence, num_points: int = 100,
-                       windows: Optional[Sequence[Tuple[int, int]]] = None) -> np.ndarray:
+def normalise_rollouts(
+    rollouts: Sequence, num_points: int = 100, windows: Optional[Sequence[Tuple[int, int]]] = None
+) -> np.ndarray:
     """Time-normalise rollouts of different lengths and stack them.
 
     Args:
@@ -178,8 +180,10 @@ def normalise_rollouts(rollouts: Sequence, num_points: int = 100,
     """
     rollouts = [np.asarray(r, dtype=float) for r in rollouts]
     if windows is not None and len(windows) != len(rollouts):
-        raise ValueError(f"windows must hold one (onset, offset) per rollout: "
-                         f"{len(windows)} windows for {len(rollouts)} rollouts")
+        raise ValueError(
+            f"windows must hold one (onset, offset) per rollout: "
+            f"{len(windows)} windows for {len(rollouts)} rollouts"
+        )
     if not rollouts:
         return np.zeros((0, num_points))
     trailing = rollouts[0].shape[1:]
@@ -220,8 +224,9 @@ def speed_integrals(speeds: Sequence, dt: float) -> np.ndarray:
     return np.array([speed_integral(v, dt) for v in speeds], dtype=float)
 
 
-def remove_outliers(values, method: str = "tukey", factor: float = 1.5,
-                    percentile_method: str = "linear") -> np.ndarray:
+def remove_outliers(
+    values, method: str = "tukey", factor: float = 1.5, percentile_method: str = "linear"
+) -> np.ndarray:
     """Keep mask of the values that are not outliers.
 
     Definition: q1, q3 = 25th and 75th percentiles of the finite values, IQR = q3 - q1.
@@ -292,9 +297,14 @@ def mean_of_kept(data, keep, return_std: bool = False):
     return mean
 
 
-def mean_normalised_rollouts(rollouts: Sequence, speeds: Sequence, dt: float,
-                             num_points: int = 100, method: str = "tukey",
-                             factor: float = 1.5):
+def mean_normalised_rollouts(
+    rollouts: Sequence,
+    speeds: Sequence,
+    dt: float,
+    num_points: int = 100,
+    method: str = "tukey",
+    factor: float = 1.5,
+):
     """The paper's averaging pipeline in one call.
 
     Time-normalise each (T_i, ...) rollout over its whole length, compute each rollout's speed
@@ -305,8 +315,9 @@ def mean_normalised_rollouts(rollouts: Sequence, speeds: Sequence, dt: float,
       (mean (num_points, ...), keep (N,) bool).
     """
     if len(rollouts) != len(speeds):
-        raise ValueError(f"need one speed profile per rollout: {len(speeds)} speeds for "
-                         f"{len(rollouts)} rollouts")
+        raise ValueError(
+            f"need one speed profile per rollout: {len(speeds)} speeds for {len(rollouts)} rollouts"
+        )
     normed = normalise_rollouts(rollouts, num_points)
     keep = remove_outliers(speed_integrals(speeds, dt), method=method, factor=factor)
     return mean_of_kept(normed, keep), keep

@@ -26,6 +26,7 @@ A metric key that is absent or None counts as missing (blank cell); NaN counts a
 (s) against their IDs, over the IDs of that model and requirement that have a finite
 movement time; it needs at least 3 such IDs, otherwise the cell is blank and a note says why.
 """
+
 from __future__ import annotations
 
 import csv
@@ -38,8 +39,16 @@ from typing import Dict, Iterable, List, Mapping, Optional, Sequence, Tuple, Uni
 from analysis import metrics, paper
 from analysis.paper import IDS, METRICS, MODELS, PER_ID_METRICS, REQUIREMENTS
 
-__all__ = ["ResultsTable", "format_cells", "build_table", "to_markdown", "to_csv",
-           "long_rows", "write_table", "MIN_IDS_FOR_RF"]
+__all__ = [
+    "ResultsTable",
+    "format_cells",
+    "build_table",
+    "to_markdown",
+    "to_csv",
+    "long_rows",
+    "write_table",
+    "MIN_IDS_FOR_RF",
+]
 
 MIN_IDS_FOR_RF = 3
 """Fewest IDs with a finite movement time for R_F to be computed."""
@@ -51,6 +60,7 @@ Key = Tuple[str, str, str, Union[int, str]]
 @dataclasses.dataclass(frozen=True)
 class ResultsTable:
     """The table in the paper's layout: ``header`` and ``rows`` of strings, ``notes``."""
+
     header: Tuple[str, ...]
     rows: Tuple[Tuple[str, ...], ...]
     notes: Tuple[str, ...]
@@ -103,20 +113,27 @@ def _index_results(results: Iterable[Mapping]) -> Dict[Tuple[str, str, int], Map
             requirement = paper.normalise_requirement(r["requirement"])
             index = int(r["index_of_difficulty"])
         except KeyError as err:
-            raise ValueError(f"result {i} lacks the key {err}; each result needs 'model', "
-                             "'requirement' and 'index_of_difficulty'") from None
+            raise ValueError(
+                f"result {i} lacks the key {err}; each result needs 'model', "
+                "'requirement' and 'index_of_difficulty'"
+            ) from None
         if model not in MODELS:
             raise ValueError(f"result {i}: model must be one of {MODELS}, got {model!r}")
         if requirement not in REQUIREMENTS:
-            raise ValueError(f"result {i}: requirement must be one of {REQUIREMENTS}, got "
-                             f"{r['requirement']!r}")
+            raise ValueError(
+                f"result {i}: requirement must be one of {REQUIREMENTS}, got {r['requirement']!r}"
+            )
         if index not in IDS:
-            raise ValueError(f"result {i}: index_of_difficulty must be one of {IDS}, got "
-                             f"{r['index_of_difficulty']!r}")
+            raise ValueError(
+                f"result {i}: index_of_difficulty must be one of {IDS}, got "
+                f"{r['index_of_difficulty']!r}"
+            )
         key = (model, requirement, index)
         if key in cells:
-            raise ValueError(f"two results for the cell {key}; pass one dict per cell "
-                             "(aggregate seeds first, with '<metric>_std' and 'n_seeds')")
+            raise ValueError(
+                f"two results for the cell {key}; pass one dict per cell "
+                "(aggregate seeds first, with '<metric>_std' and 'n_seeds')"
+            )
         cells[key] = r
     return cells
 
@@ -133,8 +150,10 @@ def _r_f(cells: Mapping[Tuple[str, str, int], Mapping], model: str, requirement:
             ids.append(index)
             mts.append(float(mt))
     if len(ids) < MIN_IDS_FOR_RF:
-        return None, (f"R_F for {model}, {requirement} not computed: movement times for "
-                      f"{len(ids)} ID(s) {ids}, need at least {MIN_IDS_FOR_RF}.")
+        return None, (
+            f"R_F for {model}, {requirement} not computed: movement times for "
+            f"{len(ids)} ID(s) {ids}, need at least {MIN_IDS_FOR_RF}."
+        )
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", metrics.MetricWarning)
         r = metrics.fitts_correlation(ids, mts, min_points=MIN_IDS_FOR_RF)
@@ -142,8 +161,10 @@ def _r_f(cells: Mapping[Tuple[str, str, int], Mapping], model: str, requirement:
     if len(ids) < len(IDS):
         note = f"R_F for {model}, {requirement} over IDs {ids} only."
     if _is_invalid(r):
-        note = (f"R_F for {model}, {requirement} undefined (constant movement time over IDs "
-                f"{ids}); shown as '-'.")
+        note = (
+            f"R_F for {model}, {requirement} undefined (constant movement time over IDs "
+            f"{ids}); shown as '-'."
+        )
     return r, note
 
 
@@ -163,14 +184,18 @@ def format_cells(results: Sequence[Mapping]) -> Tuple[Dict[Key, str], List[str]]
     notes: List[str] = []
     for (model, requirement, index), r in cells.items():
         for metric in PER_ID_METRICS:
-            star = (metric == "u_triphasic" and r.get("u_triphasic_pairs") is not None
-                    and not _is_invalid(r["u_triphasic_pairs"])
-                    and float(r["u_triphasic_pairs"]) >= 2)
+            star = (
+                metric == "u_triphasic"
+                and r.get("u_triphasic_pairs") is not None
+                and not _is_invalid(r["u_triphasic_pairs"])
+                and float(r["u_triphasic_pairs"]) >= 2
+            )
             ours = _ours_text(metric, r.get(metric), r.get(f"{metric}_std"), star)
             if ours is None:
                 continue
             out[(metric, requirement, model, index)] = (
-                f"{ours} ({_paper_text(metric, requirement, model, index)})")
+                f"{ours} ({_paper_text(metric, requirement, model, index)})"
+            )
     for requirement in REQUIREMENTS:
         for model in MODELS:
             r_f, note = _r_f(cells, model, requirement)
@@ -179,7 +204,8 @@ def format_cells(results: Sequence[Mapping]) -> Tuple[Dict[Key, str], List[str]]
             if r_f is not None:
                 ours = _ours_text("R_F", r_f)
                 out[("R_F", requirement, model, "all")] = (
-                    f"{ours} ({_paper_text('R_F', requirement, model, None)})")
+                    f"{ours} ({_paper_text('R_F', requirement, model, None)})"
+                )
     return out, notes
 
 
@@ -202,8 +228,13 @@ def build_table(results: Sequence[Mapping]) -> ResultsTable:
                         text = cells.get((metric, requirement, model, index), "")
                     row.append(text)
             rows.append(tuple(row))
-    seeds = sorted({int(r["n_seeds"]) for r in results
-                    if r.get("n_seeds") is not None and not _is_invalid(r["n_seeds"])})
+    seeds = sorted(
+        {
+            int(r["n_seeds"])
+            for r in results
+            if r.get("n_seeds") is not None and not _is_invalid(r["n_seeds"])
+        }
+    )
     legend = [
         "Cells: ours (paper). ± is the spread given with our value (e.g. std over seeds).",
         "'-': invalid (v_bell: the speed never falls under 10 % of its peak). Blank: not run.",
@@ -214,14 +245,17 @@ def build_table(results: Sequence[Mapping]) -> ResultsTable:
     ]
     if seeds:
         legend.append("Seeds per cell: " + ", ".join(map(str, seeds)) + ".")
-    return ResultsTable(("metric", "requirement", *_column_names()), tuple(rows),
-                        tuple(legend + notes))
+    return ResultsTable(
+        ("metric", "requirement", *_column_names()), tuple(rows), tuple(legend + notes)
+    )
 
 
 def to_markdown(table: ResultsTable) -> str:
     """Markdown pipe table followed by its notes as a bullet list."""
+
     def line(cells):
         return "| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |"
+
     lines = [line(table.header), "|" + "|".join(["---"] * len(table.header)) + "|"]
     lines += [line(row) for row in table.rows]
     lines.append("")
@@ -253,26 +287,42 @@ def long_rows(results: Sequence[Mapping]) -> List[Dict[str, str]]:
     for (model, requirement, index), r in sorted(cells.items()):
         for metric in PER_ID_METRICS:
             p = paper.paper_value(metric, requirement, model, index)
-            rows.append({"metric": metric, "requirement": requirement, "model": model,
-                         "index_of_difficulty": str(index), "ours": num(r.get(metric)),
-                         "ours_std": num(r.get(f"{metric}_std")),
-                         "paper": "-" if p is None else repr(p),
-                         "cell": cells_text.get((metric, requirement, model, index), "")})
+            rows.append(
+                {
+                    "metric": metric,
+                    "requirement": requirement,
+                    "model": model,
+                    "index_of_difficulty": str(index),
+                    "ours": num(r.get(metric)),
+                    "ours_std": num(r.get(f"{metric}_std")),
+                    "paper": "-" if p is None else repr(p),
+                    "cell": cells_text.get((metric, requirement, model, index), ""),
+                }
+            )
     for requirement in REQUIREMENTS:
         for model in MODELS:
             r_f, _ = _r_f(cells, model, requirement)
             if r_f is None:
                 continue
             p = paper.paper_value("R_F", requirement, model)
-            rows.append({"metric": "R_F", "requirement": requirement, "model": model,
-                         "index_of_difficulty": "all", "ours": num(r_f), "ours_std": "",
-                         "paper": repr(p),
-                         "cell": cells_text.get(("R_F", requirement, model, "all"), "")})
+            rows.append(
+                {
+                    "metric": "R_F",
+                    "requirement": requirement,
+                    "model": model,
+                    "index_of_difficulty": "all",
+                    "ours": num(r_f),
+                    "ours_std": "",
+                    "paper": repr(p),
+                    "cell": cells_text.get(("R_F", requirement, model, "all"), ""),
+                }
+            )
     return rows
 
 
-def write_table(results: Sequence[Mapping], markdown_path, csv_path,
-                long_csv_path=None) -> Tuple[pathlib.Path, ...]:
+def write_table(
+    results: Sequence[Mapping], markdown_path, csv_path, long_csv_path=None
+) -> Tuple[pathlib.Path, ...]:
     """Write the table as Markdown (with notes) and CSV (paper layout); optionally also the
     long form of ``long_rows``.  Returns the written paths."""
     table = build_table(results)
@@ -284,8 +334,16 @@ def write_table(results: Sequence[Mapping], markdown_path, csv_path,
         path = pathlib.Path(long_csv_path)
         path.parent.mkdir(parents=True, exist_ok=True)
         rows = long_rows(results)
-        fields = ["metric", "requirement", "model", "index_of_difficulty", "ours",
-                  "ours_std", "paper", "cell"]
+        fields = [
+            "metric",
+            "requirement",
+            "model",
+            "index_of_difficulty",
+            "ours",
+            "ours_std",
+            "paper",
+            "cell",
+        ]
         with path.open("w", newline="", encoding="utf-8") as f:
             writer = csv.DictWriter(f, fieldnames=fields)
             writer.writeheader()

@@ -12,85 +12,128 @@ from dm_control import composer
 import numpy as np
 
 from arm_suite.arm import Arm, MUSCLES, JOINTS
-from arm_suite.reach import (EVALUATION_TARGET, INDEX_OF_DIFFICULTY, MODELS, OBSERVABLES,
-                             OBSERVATION_MODES, POLICY_OBSERVATIONS, POLICY_SIZE, REWARD_TERMS,
-                             SIGNAL_SIZES, SIGNAL_SLICES, SIGNALS_SIZE, START_HAND, ReachTask,
-                             tolerance_for_index, unflatten_signals)
+from arm_suite.reach import (
+    EVALUATION_TARGET,
+    INDEX_OF_DIFFICULTY,
+    MODELS,
+    OBSERVABLES,
+    OBSERVATION_MODES,
+    POLICY_OBSERVATIONS,
+    POLICY_SIZE,
+    REWARD_TERMS,
+    SIGNAL_SIZES,
+    SIGNAL_SLICES,
+    SIGNALS_SIZE,
+    START_HAND,
+    ReachTask,
+    tolerance_for_index,
+    unflatten_signals,
+)
 from arm_suite.rewards import REQUIREMENTS
 
 DEFAULT_TIME_LIMIT = 3.0  # s (300 control steps)
 
-ALL = tuple(f'{model}_{requirement}_id{k}' for model in MODELS
-            for requirement in REQUIREMENTS for k in INDEX_OF_DIFFICULTY)
+ALL = tuple(
+    f"{model}_{requirement}_id{k}"
+    for model in MODELS
+    for requirement in REQUIREMENTS
+    for k in INDEX_OF_DIFFICULTY
+)
 
-_NAME = re.compile(r'^(?P<model>{})_(?P<requirement>{})_id(?P<id>\d+)$'.format(
-    '|'.join(MODELS), '|'.join(sorted(REQUIREMENTS, key=len, reverse=True))))
-_TASK_OVERRIDES = ('position_tolerance', 'velocity_tolerance', 'acceleration_tolerance',
-                   'evaluation', 'target_box', 'target_radius', 'min_target_distance',
-                   'target_distribution',
-                   'noise_signal_dependent_std', 'noise_constant_std', 'reward_weights',
-                   'observation_mode')
-_ENV_OVERRIDES = ('time_limit',)
+_NAME = re.compile(
+    r"^(?P<model>{})_(?P<requirement>{})_id(?P<id>\d+)$".format(
+        "|".join(MODELS), "|".join(sorted(REQUIREMENTS, key=len, reverse=True))
+    )
+)
+_TASK_OVERRIDES = (
+    "position_tolerance",
+    "velocity_tolerance",
+    "acceleration_tolerance",
+    "evaluation",
+    "target_box",
+    "target_radius",
+    "min_target_distance",
+    "target_distribution",
+    "noise_signal_dependent_std",
+    "noise_constant_std",
+    "reward_weights",
+    "observation_mode",
+)
+_ENV_OVERRIDES = ("time_limit",)
 
 
 def parse_name(environment_name):
-  """'<model>_<requirement>_id<k>' -> dict(model, requirement, index_of_difficulty)."""
-  match = _NAME.match(str(environment_name))
-  if not match or int(match['id']) not in INDEX_OF_DIFFICULTY:
-    raise ValueError(f'unknown environment {environment_name!r}: names are '
-                     f'<model>_<requirement>_id<k> with model in {MODELS}, requirement in '
-                     f'{REQUIREMENTS}, k in {INDEX_OF_DIFFICULTY}, e.g. {ALL[0]!r}')
-  return dict(model=match['model'], requirement=match['requirement'],
-              index_of_difficulty=int(match['id']))
+    """'<model>_<requirement>_id<k>' -> dict(model, requirement, index_of_difficulty)."""
+    match = _NAME.match(str(environment_name))
+    if not match or int(match["id"]) not in INDEX_OF_DIFFICULTY:
+        raise ValueError(
+            f"unknown environment {environment_name!r}: names are "
+            f"<model>_<requirement>_id<k> with model in {MODELS}, requirement in "
+            f"{REQUIREMENTS}, k in {INDEX_OF_DIFFICULTY}, e.g. {ALL[0]!r}"
+        )
+    return dict(
+        model=match["model"], requirement=match["requirement"], index_of_difficulty=int(match["id"])
+    )
 
 
 def load(environment_name, seed=None, **overrides):
-  """Returns the composer.Environment for one of the 48 study cells.
+    """Returns the composer.Environment for one of the 48 study cells.
 
-  Args:
-    environment_name: one of `ALL`, e.g. 'baseline_pos_id2'.
-    seed: int or None, seeds targets and execution noise.
-    **overrides: task settings (`ReachTask` arguments: position_tolerance (m, replaces the ID's),
-      evaluation (bool), velocity/acceleration tolerance, target region, noise stds,
-      reward_weights) or `time_limit` (s).
-  """
-  cell = parse_name(environment_name)
-  unknown = set(overrides) - set(_TASK_OVERRIDES) - set(_ENV_OVERRIDES)
-  if unknown:
-    raise ValueError(f'unknown override(s) {sorted(unknown)}; valid: '
-                     f'{sorted(_TASK_OVERRIDES + _ENV_OVERRIDES)}')
-  time_limit = overrides.pop('time_limit', DEFAULT_TIME_LIMIT)
-  if not np.isfinite(time_limit) or time_limit <= 0:
-    raise ValueError(f'time_limit must be a positive number of seconds, got {time_limit!r}')
-  if 'position_tolerance' in overrides:
-    cell.pop('index_of_difficulty')
-  task = ReachTask(requirement=cell['requirement'], model=cell['model'],
-                   index_of_difficulty=cell.get('index_of_difficulty'), **overrides)
-  # Stop within the last control step: float time accumulates, and an exact comparison at
-  # 3.0 s could add a 301st step.
-  return composer.Environment(
-      task, time_limit=time_limit - 0.5 * task.mujoco_timestep, random_state=seed,
-      strip_singleton_obs_buffer_dim=True, recompile_mjcf_every_episode=False)
+    Args:
+      environment_name: one of `ALL`, e.g. 'baseline_pos_id2'.
+      seed: int or None, seeds targets and execution noise.
+      **overrides: task settings (`ReachTask` arguments: position_tolerance (m, replaces the ID's),
+        evaluation (bool), velocity/acceleration tolerance, target region, noise stds,
+        reward_weights) or `time_limit` (s).
+    """
+    cell = parse_name(environment_name)
+    unknown = set(overrides) - set(_TASK_OVERRIDES) - set(_ENV_OVERRIDES)
+    if unknown:
+        raise ValueError(
+            f"unknown override(s) {sorted(unknown)}; valid: "
+            f"{sorted(_TASK_OVERRIDES + _ENV_OVERRIDES)}"
+        )
+    time_limit = overrides.pop("time_limit", DEFAULT_TIME_LIMIT)
+    if not np.isfinite(time_limit) or time_limit <= 0:
+        raise ValueError(f"time_limit must be a positive number of seconds, got {time_limit!r}")
+    if "position_tolerance" in overrides:
+        cell.pop("index_of_difficulty")
+    task = ReachTask(
+        requirement=cell["requirement"],
+        model=cell["model"],
+        index_of_difficulty=cell.get("index_of_difficulty"),
+        **overrides,
+    )
+    # Stop within the last control step: float time accumulates, and an exact comparison at
+    # 3.0 s could add a 301st step.
+    return composer.Environment(
+        task,
+        time_limit=time_limit - 0.5 * task.mujoco_timestep,
+        random_state=seed,
+        strip_singleton_obs_buffer_dim=True,
+        recompile_mjcf_every_episode=False,
+    )
 
 
 def policy_observation(observation):
-  """The policy's input (`POLICY_OBSERVATIONS`, in order) -> (POLICY_SIZE,) float32.
+    """The policy's input (`POLICY_OBSERVATIONS`, in order) -> (POLICY_SIZE,) float32.
 
-  Accepts either observation mode: a dict of named signals or the flat 'signals' vector.
-  """
-  if 'signals' in observation:
-    return np.asarray(observation['signals'][..., :POLICY_SIZE], np.float32)
-  return np.concatenate([np.asarray(observation[k], np.float32).ravel()
-                         for k in POLICY_OBSERVATIONS])
+    Accepts either observation mode: a dict of named signals or the flat 'signals' vector.
+    """
+    if "signals" in observation:
+        return np.asarray(observation["signals"][..., :POLICY_SIZE], np.float32)
+    return np.concatenate(
+        [np.asarray(observation[k], np.float32).ravel() for k in POLICY_OBSERVATIONS]
+    )
 
 
 def signal(observation, name):
-  """One named signal (see `SIGNAL_SIZES`) from either observation mode."""
-  if 'signals' in observation:
-    return np.asarray(observation['signals'])[..., SIGNAL_SLICES[name]]
-  return np.asarray(observation[name])
+    """One named signal (see `SIGNAL_SIZES`) from either observation mode."""
+    if "signals" in observation:
+        return np.asarray(observation["signals"])[..., SIGNAL_SLICES[name]]
+    return np.asarray(observation[name])
 
 
 def muscle_lengths(observation):
-  """The (6,) muscle lengths (m) that drive DEP."""
-  return signal(observation, 'muscle_length')
+    """The (6,) muscle lengths (m) that drive DEP."""
+    return signal(observation, "muscle_length")

@@ -16,41 +16,50 @@ import numpy as np
 from agents.loop import Trainer
 from agents.presets import get_preset
 
-DEFAULT_CELLS = ('baseline_pos_id2', 'baseline_pos_vel_id2', 'baseline_pos_vel_acc_id3',
-                 'execution_noise_pos_vel_id4', 'optimality_principles_pos_vel_acc_id5',
-                 'hybrid_pos_vel_acc_id5')
+DEFAULT_CELLS = (
+    "baseline_pos_id2",
+    "baseline_pos_vel_id2",
+    "baseline_pos_vel_acc_id3",
+    "execution_noise_pos_vel_id4",
+    "optimality_principles_pos_vel_acc_id5",
+    "hybrid_pos_vel_acc_id5",
+)
 
 
 def dep_success(cell, distribution, steps, seed):
-  """(success share of finished episodes, episodes, env steps/s) of `steps` DEP-only steps."""
-  base = get_preset('study')
-  config = dataclasses.replace(
-      base, target_distribution=distribution, total_steps=steps,
-      mpo=dataclasses.replace(base.mpo, steps_before_batches=steps + 1,
-                              replay_size=max(steps, base.mpo.batch_size)))
-  trainer = Trainer(cell, seed, config)
-  start = time.perf_counter()
-  while trainer.steps < steps:
-    trainer.step()
-  rate = trainer.steps / (time.perf_counter() - start)
-  episodes = trainer.drain_episodes()
-  successes = np.array([s for _, s, _ in episodes], float)
-  return successes.mean() if len(successes) else float('nan'), len(successes), rate
+    """(success share of finished episodes, episodes, env steps/s) of `steps` DEP-only steps."""
+    base = get_preset("study")
+    config = dataclasses.replace(
+        base,
+        target_distribution=distribution,
+        total_steps=steps,
+        mpo=dataclasses.replace(
+            base.mpo, steps_before_batches=steps + 1, replay_size=max(steps, base.mpo.batch_size)
+        ),
+    )
+    trainer = Trainer(cell, seed, config)
+    start = time.perf_counter()
+    while trainer.steps < steps:
+        trainer.step()
+    rate = trainer.steps / (time.perf_counter() - start)
+    episodes = trainer.drain_episodes()
+    successes = np.array([s for _, s, _ in episodes], float)
+    return successes.mean() if len(successes) else float("nan"), len(successes), rate
 
 
 def main():
-  parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-  parser.add_argument('--cells', default=','.join(DEFAULT_CELLS))
-  parser.add_argument('--distributions', default='box,joint')
-  parser.add_argument('--steps', type=int, default=100_000)
-  parser.add_argument('--seed', type=int, default=0)
-  args = parser.parse_args()
-  print(f'{"cell":42s} {"targets":8s} {"success":>8s} {"episodes":>9s} {"steps/s":>8s}')
-  for cell in args.cells.split(','):
-    for distribution in args.distributions.split(','):
-      share, count, rate = dep_success(cell, distribution, args.steps, args.seed)
-      print(f'{cell:42s} {distribution:8s} {share:8.3%} {count:9d} {rate:8.0f}', flush=True)
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--cells", default=",".join(DEFAULT_CELLS))
+    parser.add_argument("--distributions", default="box,joint")
+    parser.add_argument("--steps", type=int, default=100_000)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    print(f"{'cell':42s} {'targets':8s} {'success':>8s} {'episodes':>9s} {'steps/s':>8s}")
+    for cell in args.cells.split(","):
+        for distribution in args.distributions.split(","):
+            share, count, rate = dep_success(cell, distribution, args.steps, args.seed)
+            print(f"{cell:42s} {distribution:8s} {share:8.3%} {count:9d} {rate:8.0f}", flush=True)
 
 
-if __name__ == '__main__':
-  main()
+if __name__ == "__main__":
+    main()

@@ -18,34 +18,46 @@ from agents.policy import load_policy
 
 
 def main():
-  parser = argparse.ArgumentParser(description=__doc__)
-  parser.add_argument('--workdir', default='/tmp/learning_quick')
-  parser.add_argument('--env', default='baseline_pos_id2')
-  parser.add_argument('--preset', default='quick')
-  parser.add_argument('--seed', type=int, default=0)
-  parser.add_argument('--episodes', type=int, default=100)
-  parser.add_argument('--set', action='append', default=[], help='config overrides')
-  args = parser.parse_args()
-  start = time.perf_counter()
-  summary = train_lib.train(args.workdir, env=args.env, seed=args.seed, preset=args.preset,
-                            overrides=args.set, progress=False)
-  wall = time.perf_counter() - start
-  policy = load_policy(args.workdir)
-  envs = make_envs(args.env, seed=args.seed + 999, count=10, time_limit=3.0)
-  # run_greedy_episodes maps agent actions to commands itself: give it the policy mean.
-  results = run_greedy_episodes(envs, lambda obs: policy.mean_std(obs)[0], args.episodes)
-  success = sum(r[1] for r in results) / len(results)
-  length = sum(r[2] for r in results) / len(results)
-  print(f'training: {summary["steps"]} env steps, {summary["updates"] if "updates" in summary else "?"} '
-        f'updates, wall-clock {summary["wall_s"]:.0f} s (this call {wall:.0f} s)')
-  print(f'greedy success on {len(results)} random targets: {success:.2%} '
-        f'(mean episode length {length:.1f} control steps)')
-  print('learning curve (step, wall_s, eval_success):')
-  with open(os.path.join(args.workdir, 'log.csv')) as f:
-    for row in csv.DictReader(f):
-      print(f'  {row["step"]:>8} {float(row["wall_s"]):8.0f} {row["eval_success"]}')
-  print(f'aim: >= 90 % within 600 s -> {"met" if success >= 0.9 and summary["wall_s"] <= 600 else "NOT met"}')
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--workdir", default="/tmp/learning_quick")
+    parser.add_argument("--env", default="baseline_pos_id2")
+    parser.add_argument("--preset", default="quick")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--episodes", type=int, default=100)
+    parser.add_argument("--set", action="append", default=[], help="config overrides")
+    args = parser.parse_args()
+    start = time.perf_counter()
+    summary = train_lib.train(
+        args.workdir,
+        env=args.env,
+        seed=args.seed,
+        preset=args.preset,
+        overrides=args.set,
+        progress=False,
+    )
+    wall = time.perf_counter() - start
+    policy = load_policy(args.workdir)
+    envs = make_envs(args.env, seed=args.seed + 999, count=10, time_limit=3.0)
+    # run_greedy_episodes maps agent actions to commands itself: give it the policy mean.
+    results = run_greedy_episodes(envs, lambda obs: policy.mean_std(obs)[0], args.episodes)
+    success = sum(r[1] for r in results) / len(results)
+    length = sum(r[2] for r in results) / len(results)
+    print(
+        f"training: {summary['steps']} env steps, {summary['updates'] if 'updates' in summary else '?'} "
+        f"updates, wall-clock {summary['wall_s']:.0f} s (this call {wall:.0f} s)"
+    )
+    print(
+        f"greedy success on {len(results)} random targets: {success:.2%} "
+        f"(mean episode length {length:.1f} control steps)"
+    )
+    print("learning curve (step, wall_s, eval_success):")
+    with open(os.path.join(args.workdir, "log.csv")) as f:
+        for row in csv.DictReader(f):
+            print(f"  {row['step']:>8} {float(row['wall_s']):8.0f} {row['eval_success']}")
+    print(
+        f"aim: >= 90 % within 600 s -> {'met' if success >= 0.9 and summary['wall_s'] <= 600 else 'NOT met'}"
+    )
 
 
-if __name__ == '__main__':
-  main()
+if __name__ == "__main__":
+    main()

@@ -1,4 +1,5 @@
 """DEP controller and intervention schedule (agents/dep.py)."""
+
 import numpy as np
 import pytest
 
@@ -16,7 +17,7 @@ def _reference_run(lengths, cfg):
     """Independent DEP for one env, from the definition with plain Python lists."""
     lo = np.full(lengths.shape[1], np.inf)
     hi = np.full(lengths.shape[1], -np.inf)
-    s = []          # smoothed inputs s_0, s_1, ...
+    s = []  # smoothed inputs s_0, s_1, ...
     ys = []
     h = np.zeros(lengths.shape[1])
     cs = []
@@ -45,8 +46,9 @@ def _reference_run(lengths, cfg):
 
 
 def test_controller_matches_definition():
-    cfg = DEPConfig(kappa=3.0, tau=7, time_dist=3, bias_rate=0.2, s4avg=2, buffer_size=12,
-                    input_range_eps=0.05)
+    cfg = DEPConfig(
+        kappa=3.0, tau=7, time_dist=3, bias_rate=0.2, s4avg=2, buffer_size=12, input_range_eps=0.05
+    )
     lengths = _signal(60, 3)
     dep = DEP(cfg, num_envs=1, num_inputs=3)
     ys = np.array([dep.step(l[None])[0] for l in lengths])
@@ -87,17 +89,23 @@ def test_running_min_max_rescaling():
     cfg = DEPConfig(s4avg=1, input_range_eps=0.01)
     dep = DEP(cfg, num_envs=2, num_inputs=2)
     dep.step(np.array([[0.2, 1.0], [5.0, 5.0]]))
-    np.testing.assert_allclose(dep.smoothed, -1.0)          # min == max == first value
+    np.testing.assert_allclose(dep.smoothed, -1.0)  # min == max == first value
     dep.step(np.array([[0.4, 3.0], [4.0, 6.0]]))
     np.testing.assert_allclose(dep.length_min, [[0.2, 1.0], [4.0, 5.0]])
     np.testing.assert_allclose(dep.length_max, [[0.4, 3.0], [5.0, 6.0]])
-    expected = 2 * (np.array([[0.4, 3.0], [4.0, 6.0]]) - dep.length_min) / (
-        dep.length_max - dep.length_min + 0.01) - 1
+    expected = (
+        2
+        * (np.array([[0.4, 3.0], [4.0, 6.0]]) - dep.length_min)
+        / (dep.length_max - dep.length_min + 0.01)
+        - 1
+    )
     np.testing.assert_allclose(dep.smoothed, expected)
     # later values inside the range are rescaled with the remembered extremes
     dep.step(np.array([[0.3, 2.0], [4.5, 5.5]]))
-    np.testing.assert_allclose(dep.smoothed, [[2 * 0.1 / 0.21 - 1, 2 * 1 / 2.01 - 1],
-                                              [2 * 0.5 / 1.01 - 1, 2 * 0.5 / 1.01 - 1]])
+    np.testing.assert_allclose(
+        dep.smoothed,
+        [[2 * 0.1 / 0.21 - 1, 2 * 1 / 2.01 - 1], [2 * 0.5 / 1.01 - 1, 2 * 0.5 / 1.01 - 1]],
+    )
     assert np.all(dep.smoothed >= -1) and np.all(dep.smoothed < 1)
     # a non-finite reading does not touch the range and keeps the previous input
     before = dep.smoothed.copy()
@@ -112,7 +120,7 @@ def test_zero_velocity_gives_no_nan():
         y = dep.step(np.full((2, 3), 0.3))
         assert np.all(np.isfinite(y))
     np.testing.assert_array_equal(dep.C_norm, 0.0)
-    np.testing.assert_array_equal(y, 0.0)                   # tanh(0 + h), h stays 0
+    np.testing.assert_array_equal(y, 0.0)  # tanh(0 + h), h stays 0
     assert np.all(np.isfinite(dep.state_dict()["C"]))
 
 
@@ -131,7 +139,7 @@ def test_vectorised_equals_single_env():
 
 def test_state_dict_round_trip():
     cfg = DEPConfig(tau=8, time_dist=3, buffer_size=12, bias_rate=0.01)
-    sig = np.stack([_signal(100, 6, phase=p) for p in (0.0, 0.5)], axis=1)   # (T, 2, 6)
+    sig = np.stack([_signal(100, 6, phase=p) for p in (0.0, 0.5)], axis=1)  # (T, 2, 6)
     a = DEP(cfg, num_envs=2)
     for t in range(50):
         a.step(sig[t])
@@ -143,16 +151,19 @@ def test_state_dict_round_trip():
         DEP(cfg, num_envs=3).load_state_dict(a.state_dict())
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    (dict(buffer_size=10, tau=20, time_dist=5), "buffer_size must be an integer >= tau"),
-    (dict(tau=2), "tau must be an integer >= 3"),
-    (dict(kappa=0), "kappa must be a finite number > 0"),
-    (dict(s4avg=0.5), "s4avg must be"),
-    (dict(normalization="independent"), "normalization must be one of"),
-    (dict(intervention_proba=1.5), "intervention_proba must be in"),
-    (dict(intervention_length=0), "intervention_length must be an integer >= 1"),
-    (dict(bias_rate=-1.0), "bias_rate must be"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(buffer_size=10, tau=20, time_dist=5), "buffer_size must be an integer >= tau"),
+        (dict(tau=2), "tau must be an integer >= 3"),
+        (dict(kappa=0), "kappa must be a finite number > 0"),
+        (dict(s4avg=0.5), "s4avg must be"),
+        (dict(normalization="independent"), "normalization must be one of"),
+        (dict(intervention_proba=1.5), "intervention_proba must be in"),
+        (dict(intervention_length=0), "intervention_length must be an integer >= 1"),
+        (dict(bias_rate=-1.0), "bias_rate must be"),
+    ],
+)
 def test_config_validation(kwargs, match):
     with pytest.raises(ValueError, match=match):
         DEPConfig(**kwargs)
@@ -169,19 +180,18 @@ def _run_schedule(sched, w, steps_before, calls, evaluation=False):
     for _ in range(calls):
         masks.append(sched.step(total, evaluation=evaluation))
         total += w
-    return np.array(masks)                                   # (calls, W)
+    return np.array(masks)  # (calls, W)
 
 
 def test_schedule_warmup_then_interventions():
     p, length, w, sbb = 0.01, 20, 50, 1000
     cfg = DEPConfig(intervention_proba=p, intervention_length=length)
-    sched = DEPSchedule(cfg, steps_before_batches=sbb, rng=np.random.default_rng(1),
-                        num_envs=w)
+    sched = DEPSchedule(cfg, steps_before_batches=sbb, rng=np.random.default_rng(1), num_envs=w)
     warm = sbb // w
     masks = _run_schedule(sched, w, sbb, warm + 20000)
-    assert masks[:warm].all()                                # DEP only for the first sbb steps
+    assert masks[:warm].all()  # DEP only for the first sbb steps
     after = masks[warm:]
-    assert not after[0].any()                                # the policy acts first
+    assert not after[0].any()  # the policy acts first
     # Renewal argument: a cycle is G policy steps (G ~ Geometric(p), mean 1/p, variance
     # (1-p)/p^2) followed by exactly L DEP steps, so the DEP fraction is
     # f = L / (1/p + L) = pL / (1 + pL). Over N cycles the delta method gives
@@ -203,8 +213,7 @@ def test_schedule_warmup_then_interventions():
 
 def test_schedule_evaluation_never_uses_dep():
     cfg = DEPConfig(intervention_proba=0.5, intervention_length=3)
-    sched = DEPSchedule(cfg, steps_before_batches=10, rng=np.random.default_rng(0),
-                        num_envs=4)
+    sched = DEPSchedule(cfg, steps_before_batches=10, rng=np.random.default_rng(0), num_envs=4)
     assert not _run_schedule(sched, 4, 10, 50, evaluation=True).any()
     mask = np.array([True, False, True, False])
     masks = _run_schedule(sched, 4, 10, 200, evaluation=mask)

@@ -1,4 +1,5 @@
 """Tests of analysis.metrics on hand-computed and constructed cases."""
+
 import math
 import warnings
 
@@ -11,10 +12,11 @@ T100 = np.linspace(0.0, 1.0, 100)
 
 
 def burst(centre, width=0.08, height=0.5, t=T100):
-    return height * np.exp(-((t - centre) ** 2) / (2 * width ** 2))
+    return height * np.exp(-((t - centre) ** 2) / (2 * width**2))
 
 
 # ---------------------------------------------------------------- p_line
+
 
 def test_straight_line_is_one_2d_and_3d():
     s, g = np.array([0.5, 0.5]), np.array([-0.057, 0.795])
@@ -90,10 +92,11 @@ def test_p_line_degenerate_and_shapes():
 
 # ---------------------------------------------------------------- v_bell
 
+
 def test_gaussian_profile_r2_near_one_and_params():
     dt = 0.01
     t = np.arange(0, 1.2, dt)
-    v = 0.8 * np.exp(-((t - 0.5) ** 2) / (2 * 0.1 ** 2))
+    v = 0.8 * np.exp(-((t - 0.5) ** 2) / (2 * 0.1**2))
     fit = M.fit_gaussian_profile(v, dt)
     assert fit.valid and fit.r2 > 0.99
     assert fit.mu == pytest.approx(0.5, abs=1e-3)
@@ -109,7 +112,7 @@ def test_gaussian_profile_r2_near_one_and_params():
 def _split_normal(sigma_left, sigma_right, centre=0.4, n=201):
     s = np.linspace(0, 1, n)
     sig = np.where(s < centre, sigma_left, sigma_right)
-    return s, np.exp(-((s - centre) ** 2) / (2 * sig ** 2))
+    return s, np.exp(-((s - centre) ** 2) / (2 * sig**2))
 
 
 def test_skewed_profile_lower_r2_bounded():
@@ -124,8 +127,8 @@ def test_skewed_profile_lower_r2_bounded():
     w = (v > 0.1) & True
     on = np.argmax(w)
     off = len(v) - 1 - np.argmax(w[::-1])
-    tt, yy = s[on:off + 1], v[on:off + 1]
-    guess = np.exp(-((tt - 0.48) ** 2) / (2 * 0.1 ** 2))
+    tt, yy = s[on : off + 1], v[on : off + 1]
+    guess = np.exp(-((tt - 0.48) ** 2) / (2 * 0.1**2))
     r2_guess = 1 - np.sum((yy - guess) ** 2) / np.sum((yy - yy.mean()) ** 2)
     assert fit.r2 >= r2_guess - 1e-9
     assert fit.r2 > 0.8
@@ -143,7 +146,7 @@ def test_profile_never_under_ten_percent_is_nan():
         fit = M.fit_gaussian_profile(ramp, 0.01)
         assert math.isnan(M.bell_shape_r2(ramp, 0.01))
     assert not fit.valid and fit.reason == "no_offset"
-    high_start = 1.0 - 0.5 * s ** 2 + 0.3 * s  # starts above 10 % of its peak
+    high_start = 1.0 - 0.5 * s**2 + 0.3 * s  # starts above 10 % of its peak
     fit = M.fit_gaussian_profile(np.r_[high_start, high_start[::-1]], 0.01)
     assert not fit.valid and fit.reason == "no_onset"
     assert np.all(np.isnan(fit.evaluate([0.0, 1.0])))
@@ -262,6 +265,7 @@ def test_phase_degenerate_inputs():
 
 
 # ---------------------------------------------------------------- R_F
+
 
 def test_fitts_exact_line():
     ids = np.array([2, 3, 4, 5], dtype=float)

@@ -1,4 +1,5 @@
 """MPO learner: config, networks, normaliser, update rounds, vmap, numpy acting."""
+
 import functools
 import math
 
@@ -31,10 +32,13 @@ def _batches(seed=0, iters=ITERS, discount=0.99):
     rng = np.random.default_rng(seed)
     obs = rng.standard_normal((iters, B, OBS)).astype(np.float32) * 2 + 1
     act = rng.uniform(-1, 1, (iters, B, ACT)).astype(np.float32)
-    return {"observation": obs, "action": act,
-            "reward": (obs[..., 0] - obs[..., 1] + act[..., 0]).astype(np.float32),
-            "discount": np.full((iters, B), discount, np.float32),
-            "next_observation": rng.standard_normal((iters, B, OBS)).astype(np.float32)}
+    return {
+        "observation": obs,
+        "action": act,
+        "reward": (obs[..., 0] - obs[..., 1] + act[..., 0]).astype(np.float32),
+        "discount": np.full((iters, B), discount, np.float32),
+        "next_observation": rng.standard_normal((iters, B, OBS)).astype(np.float32),
+    }
 
 
 def _assert_trees_close(a, b, rtol=1e-5, atol=1e-6):
@@ -44,18 +48,28 @@ def _assert_trees_close(a, b, rtol=1e-5, atol=1e-6):
 
 # --- config -------------------------------------------------------------------------------
 
+
 def test_config_defaults_are_tonic_mpo_with_paper_overrides():
     c = MPOConfig()
     assert c.hidden_sizes == (256, 256) and c.actor_lr == c.critic_lr == 3e-4
     assert c.dual_lr == 1e-2 and c.num_samples == 20 and c.epsilon == 0.1
     assert (c.epsilon_penalty, c.epsilon_mean, c.epsilon_std) == (1e-3, 1e-3, 1e-6)
-    assert (c.init_log_temperature, c.init_log_alpha_mean, c.init_log_alpha_std,
-            c.init_log_penalty_temperature) == (1.0, 1.0, 10.0, 1.0)
+    assert (
+        c.init_log_temperature,
+        c.init_log_alpha_mean,
+        c.init_log_alpha_std,
+        c.init_log_penalty_temperature,
+    ) == (1.0, 1.0, 10.0, 1.0)
     assert c.min_log_dual == -18 and c.per_dim_constraining and c.action_penalization
     assert (c.target_tau, c.discount, c.batch_size, c.batch_iterations) == (0.005, 0.99, 256, 30)
     assert (c.steps_before_batches, c.steps_between_batches) == (1_000_000, 50)
     assert (c.std_min, c.std_max, c.obs_std_floor, c.n_step, c.replay_size) == (
-        1e-4, 1.0, 0.01, 1, 1_000_000)
+        1e-4,
+        1.0,
+        0.01,
+        1,
+        1_000_000,
+    )
     hash(c)  # static-argument friendly
 
 
@@ -63,15 +77,23 @@ def test_config_replace_and_validation():
     assert MPOConfig().replace(n_step=5).n_step == 5
     with pytest.raises(ValueError, match=r"n_steps.*valid fields.*n_step"):
         MPOConfig().replace(n_steps=5)
-    for bad in (dict(batch_size=0), dict(hidden_sizes=()), dict(num_samples=-1),
-                dict(actor_lr=0.0), dict(target_tau=1.5), dict(discount=1.2),
-                dict(std_min=2.0), dict(n_step=1.5)):
+    for bad in (
+        dict(batch_size=0),
+        dict(hidden_sizes=()),
+        dict(num_samples=-1),
+        dict(actor_lr=0.0),
+        dict(target_tau=1.5),
+        dict(discount=1.2),
+        dict(std_min=2.0),
+        dict(n_step=1.5),
+    ):
         with pytest.raises(ValueError):
             MPOConfig(**bad)
     assert MPOConfig(hidden_sizes=[8, 8]).hidden_sizes == (8, 8)
 
 
 # --- networks -----------------------------------------------------------------------------
+
 
 def test_network_init_is_torch_linear_uniform():
     params = networks.init_critic(jax.random.PRNGKey(0), 56, 6, (256, 256))
@@ -89,13 +111,15 @@ def test_critic_split_first_layer_equals_concat_mlp():
     key = jax.random.PRNGKey(1)
     params = networks.init_critic(key, OBS, ACT, (16, 16))
     mean, std = jnp.arange(OBS) * 0.1, jnp.full((OBS,), 2.0)
-    obs = jax.random.normal(key, (3, OBS)); act = jax.random.normal(key, (4, 3, ACT))
+    obs = jax.random.normal(key, (3, OBS))
+    act = jax.random.normal(key, (4, 3, ACT))
     x = jnp.concatenate([jnp.broadcast_to((obs - mean) / std, (4, 3, OBS)), act], -1)
     for i in range(2):
         x = jax.nn.relu(x @ params[f"hidden_{i}"]["w"] + params[f"hidden_{i}"]["b"])
     expected = (x @ params["value"]["w"] + params["value"]["b"])[..., 0]
-    np.testing.assert_allclose(networks.critic_apply(params, mean, std, obs, act), expected,
-                               rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(
+        networks.critic_apply(params, mean, std, obs, act), expected, rtol=1e-5, atol=1e-6
+    )
 
 
 def test_actor_std_is_clamped():
@@ -107,31 +131,41 @@ def test_actor_std_is_clamped():
 
 # --- normaliser ---------------------------------------------------------------------------
 
+
 def test_normalizer_tonic_semantics_and_checkpoint():
     norm = MeanStd(3, std_floor=0.01)
-    np.testing.assert_array_equal(norm.mean, 0.0); np.testing.assert_array_equal(norm.std, 1.0)
+    np.testing.assert_array_equal(norm.mean, 0.0)
+    np.testing.assert_array_equal(norm.std, 1.0)
     rng = np.random.default_rng(0)
-    a = rng.normal(5, 2, (100, 3)); a[:, 2] = 7.0  # constant column -> std floor
+    a = rng.normal(5, 2, (100, 3))
+    a[:, 2] = 7.0  # constant column -> std floor
     norm.record(a)
     np.testing.assert_array_equal(norm.mean, 0.0)  # unchanged until update()
     norm.update()
-    b = rng.normal(-1, 1, (50, 3)); b[:, 2] = 7.0
-    norm.record(b[:20]); norm.record(b[20])  # batch and single observation
+    b = rng.normal(-1, 1, (50, 3))
+    b[:, 2] = 7.0
+    norm.record(b[:20])
+    norm.record(b[20])  # batch and single observation
     saved = norm.state_dict()
-    norm.record(b[21:]); norm.update()
+    norm.record(b[21:])
+    norm.update()
     allx = np.concatenate([a, b])
     np.testing.assert_allclose(norm.mean, allx.mean(0), rtol=1e-5)
     np.testing.assert_allclose(norm.std[:2], allx.std(0)[:2], rtol=1e-4)
     assert norm.std[2] == pytest.approx(0.01) and norm.mean.dtype == np.float32
     restored = MeanStd(3)
     restored.load_state_dict(saved)
-    restored.record(b[21:]); restored.update()
-    np.testing.assert_allclose(restored.mean, norm.mean); np.testing.assert_allclose(restored.std, norm.std)
-    before = norm.mean.copy(); norm.update()  # nothing recorded: no-op
+    restored.record(b[21:])
+    restored.update()
+    np.testing.assert_allclose(restored.mean, norm.mean)
+    np.testing.assert_allclose(restored.std, norm.std)
+    before = norm.mean.copy()
+    norm.update()  # nothing recorded: no-op
     np.testing.assert_array_equal(norm.mean, before)
 
 
 # --- learner ------------------------------------------------------------------------------
+
 
 def test_init_learner_structure():
     state = learning.init_learner(0, OBS, ACT, CFG)
@@ -152,8 +186,15 @@ def test_same_seed_same_metrics_and_round_equals_python_loop_of_sgd_steps():
         assert float(m1[k]) == float(m2[k]), k
     _, m3 = _round()(learning.init_learner(8, OBS, ACT, CFG), batches)
     assert float(m3["critic_loss"]) != float(m1["critic_loss"])
-    assert set(m1) >= {"critic_loss", "actor_loss", "temperature", "alpha_mean", "alpha_std",
-                       "policy_std", "q_mean"}
+    assert set(m1) >= {
+        "critic_loss",
+        "actor_loss",
+        "temperature",
+        "alpha_mean",
+        "alpha_std",
+        "policy_std",
+        "q_mean",
+    }
 
     state, per_step = learning.init_learner(7, OBS, ACT, CFG), []
     for i in range(ITERS):
@@ -162,8 +203,9 @@ def test_same_seed_same_metrics_and_round_equals_python_loop_of_sgd_steps():
     assert int(state.steps) == int(s1.steps) == ITERS
     _assert_trees_close(state, s1, rtol=1e-4, atol=1e-5)
     for k in m1:
-        assert np.mean([float(m[k]) for m in per_step]) == pytest.approx(float(m1[k]), rel=1e-4,
-                                                                          abs=1e-6)
+        assert np.mean([float(m[k]) for m in per_step]) == pytest.approx(
+            float(m1[k]), rel=1e-4, abs=1e-6
+        )
 
 
 def test_vmap_over_two_agents_matches_separate_runs():
@@ -181,17 +223,26 @@ def test_vmap_over_two_agents_matches_separate_runs():
 def test_polyak_target_moves_by_exactly_tau_and_duals_are_clamped():
     state = learning.init_learner(0, OBS, ACT, CFG)
     zeros = lambda t: jax.tree.map(jnp.zeros_like, t)
-    state = state._replace(target_actor_params=zeros(state.actor_params),
-                           duals={**state.duals, "log_alpha_std": jnp.full((ACT,), -30.0)})
+    state = state._replace(
+        target_actor_params=zeros(state.actor_params),
+        duals={**state.duals, "log_alpha_std": jnp.full((ACT,), -30.0)},
+    )
     old_critic_target = state.target_critic_params
     new, _ = _step()(state, jax.tree.map(lambda x: x[0], _batches()))
     tau = CFG.target_tau
     # From a zero target: target' = tau * online'.
-    _assert_trees_close(new.target_actor_params, jax.tree.map(lambda o: tau * o, new.actor_params),
-                        rtol=1e-6, atol=1e-9)
-    _assert_trees_close(new.target_critic_params, jax.tree.map(
-        lambda t, o: (1 - tau) * t + tau * o, old_critic_target, new.critic_params),
-        rtol=1e-6, atol=1e-9)
+    _assert_trees_close(
+        new.target_actor_params,
+        jax.tree.map(lambda o: tau * o, new.actor_params),
+        rtol=1e-6,
+        atol=1e-9,
+    )
+    _assert_trees_close(
+        new.target_critic_params,
+        jax.tree.map(lambda t, o: (1 - tau) * t + tau * o, old_critic_target, new.critic_params),
+        rtol=1e-6,
+        atol=1e-9,
+    )
     np.testing.assert_array_equal(new.duals["log_alpha_std"], CFG.min_log_dual)
 
 
@@ -215,12 +266,14 @@ def test_set_normalizer_and_round_input_checks():
     assert state.obs_mean.dtype == jnp.float32 and float(state.obs_std[0]) == 2.0
     with pytest.raises(ValueError, match="batch_iterations"):
         _round()(state, _batches(iters=3))
-    bad = _batches(); del bad["discount"]
+    bad = _batches()
+    del bad["discount"]
     with pytest.raises(ValueError, match="discount"):
         _round()(state, bad)
 
 
 # --- numpy acting -------------------------------------------------------------------------
+
 
 def test_numpy_actor_matches_jax_apply():
     state = learning.init_learner(3, OBS, ACT, CFG)
@@ -231,8 +284,9 @@ def test_numpy_actor_matches_jax_apply():
     obs = rng.normal(size=(10, OBS)).astype(np.float32) * 3
     np_params = acting.numpy_actor_params(state)
     mu, sigma = acting.policy_mean_std(np_params, mean, std, obs, CFG.std_min, CFG.std_max)
-    mu_j, sigma_j = networks.actor_apply(state.actor_params, state.obs_mean, state.obs_std, obs,
-                                         CFG.std_min, CFG.std_max)
+    mu_j, sigma_j = networks.actor_apply(
+        state.actor_params, state.obs_mean, state.obs_std, obs, CFG.std_min, CFG.std_max
+    )
     np.testing.assert_allclose(mu, mu_j, atol=1e-5)
     np.testing.assert_allclose(sigma, sigma_j, atol=1e-5)
     assert mu.dtype == np.float32 and mu.shape == (10, ACT)

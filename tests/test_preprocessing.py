@@ -1,4 +1,5 @@
 """Tests of analysis.preprocessing."""
+
 import math
 
 import numpy as np
@@ -9,7 +10,7 @@ from analysis import preprocessing as P
 
 def test_movement_window_gaussian():
     t = np.linspace(0, 1, 101)
-    v = np.exp(-((t - 0.5) ** 2) / (2 * 0.1 ** 2))
+    v = np.exp(-((t - 0.5) ** 2) / (2 * 0.1**2))
     on, off = P.movement_window(v)
     assert v[on] > 0.1 and v[on - 1] <= 0.1
     assert v[off] > 0.1 and v[off + 1] <= 0.1

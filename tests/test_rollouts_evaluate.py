@@ -1,4 +1,5 @@
 """Tests of analysis.rollouts (batched evaluation rollouts) and analysis.evaluate."""
+
 import json
 import math
 import os
@@ -19,6 +20,7 @@ REACHING_COMMAND = (1.0, 0.0, 0.0, 1.0, 1.0, 0.0)  # SF, EE, BF: reaches the ID2
 
 class ConstantPolicy:
     """A scripted policy with LoadedPolicy's call signature: the same command every step."""
+
     obs_dim = arm_suite.POLICY_SIZE
 
     def __init__(self, command):
@@ -34,15 +36,22 @@ class ConstantPolicy:
 class FeedbackPolicy:
     """Row-wise (elementwise) feedback on the observation, so it is exact under batching;
     sampling adds rng noise."""
+
     obs_dim = arm_suite.POLICY_SIZE
 
     def __call__(self, obs, deterministic=True, rng=None):
-        joints = obs[:, arm_suite.SIGNAL_SLICES['joint_position']].astype(np.float64)
-        base = np.concatenate([0.5 + 0.4 * np.sin(3 * joints), 0.3 + 0.2 * np.cos(joints),
-                               0.5 + 0.3 * np.sin(joints)], axis=1)
+        joints = obs[:, arm_suite.SIGNAL_SLICES["joint_position"]].astype(np.float64)
+        base = np.concatenate(
+            [
+                0.5 + 0.4 * np.sin(3 * joints),
+                0.3 + 0.2 * np.cos(joints),
+                0.5 + 0.3 * np.sin(joints),
+            ],
+            axis=1,
+        )
         if not deterministic:
             if rng is None:
-                raise ValueError('sampling needs rng')
+                raise ValueError("sampling needs rng")
             base = base + 0.1 * rng.standard_normal(base.shape)
         return np.clip(base, 0, 1)
 
@@ -61,15 +70,21 @@ def _assert_same(a, b, exact=True):
 
 def test_rollout_shapes_start_and_evaluation_target():
     policy = ConstantPolicy(np.full(6, 0.3))
-    r = rollouts_lib.collect_rollouts('baseline_pos_id2', policy, num_rollouts=3, batch_size=2,
-                                      time_limit=0.2)
+    r = rollouts_lib.collect_rollouts(
+        "baseline_pos_id2", policy, num_rollouts=3, batch_size=2, time_limit=0.2
+    )
     assert len(r) == r.num_rollouts == 3
     np.testing.assert_array_equal(r.lengths, [21, 21, 21])  # 20 control steps + the reset
     for i in range(3):
         T = r.lengths[i]
         assert r.time[i].shape == (T,) and r.speed[i].shape == (T,)
-        for name, width in (('hand_position', 3), ('hand_velocity', 3), ('joint_position', 2),
-                            ('muscle_command', 6), ('muscle_activation', 6)):
+        for name, width in (
+            ("hand_position", 3),
+            ("hand_velocity", 3),
+            ("joint_position", 2),
+            ("muscle_command", 6),
+            ("muscle_activation", 6),
+        ):
             assert getattr(r, name)[i].shape == (T, width), name
         np.testing.assert_allclose(r.time[i], np.arange(T) * 0.01)
         np.testing.assert_allclose(r.hand_position[i][0, :2], arm_suite.START_HAND, atol=1e-9)
@@ -88,189 +103,242 @@ def test_rollout_shapes_start_and_evaluation_target():
 
 def test_batching_matches_batch_size_one():
     policy = FeedbackPolicy()
-    for env_name in ('baseline_pos_id2', 'hybrid_pos_id2'):
-        batched = rollouts_lib.collect_rollouts(env_name, policy, num_rollouts=5, batch_size=3,
-                                                time_limit=0.3)
-        single = rollouts_lib.collect_rollouts(env_name, policy, num_rollouts=5, batch_size=1,
-                                               time_limit=0.3)
+    for env_name in ("baseline_pos_id2", "hybrid_pos_id2"):
+        batched = rollouts_lib.collect_rollouts(
+            env_name, policy, num_rollouts=5, batch_size=3, time_limit=0.3
+        )
+        single = rollouts_lib.collect_rollouts(
+            env_name, policy, num_rollouts=5, batch_size=1, time_limit=0.3
+        )
         # Rollout i is seeded by (seed, i) alone: even the noisy model is batch independent.
         _assert_same(batched, single)
     # Noise-free and deterministic: every rollout is the same.
-    r = rollouts_lib.collect_rollouts('baseline_pos_id2', policy, num_rollouts=3, batch_size=3,
-                                      time_limit=0.3)
+    r = rollouts_lib.collect_rollouts(
+        "baseline_pos_id2", policy, num_rollouts=3, batch_size=3, time_limit=0.3
+    )
     for i in (1, 2):
         np.testing.assert_array_equal(r.hand_position[i], r.hand_position[0])
 
 
 def test_noise_models_give_differing_rollouts_reproducibly():
     policy = ConstantPolicy(np.full(6, 0.4))
-    for env_name in ('execution_noise_pos_id2', 'hybrid_pos_vel_id3'):
-        r = rollouts_lib.collect_rollouts(env_name, policy, num_rollouts=3, batch_size=3,
-                                          time_limit=0.2, seed=1)
+    for env_name in ("execution_noise_pos_id2", "hybrid_pos_vel_id3"):
+        r = rollouts_lib.collect_rollouts(
+            env_name, policy, num_rollouts=3, batch_size=3, time_limit=0.2, seed=1
+        )
         assert not np.allclose(r.hand_position[0], r.hand_position[1])
         assert not np.allclose(r.muscle_command[1][1:], 0.4)  # the muscles got noisy commands
         assert np.all((r.muscle_command[1] >= 0) & (r.muscle_command[1] <= 1))
-        again = rollouts_lib.collect_rollouts(env_name, policy, num_rollouts=3, batch_size=2,
-                                              time_limit=0.2, seed=1)
+        again = rollouts_lib.collect_rollouts(
+            env_name, policy, num_rollouts=3, batch_size=2, time_limit=0.2, seed=1
+        )
         _assert_same(r, again)
-        other = rollouts_lib.collect_rollouts(env_name, policy, num_rollouts=1, time_limit=0.2,
-                                              seed=2)
+        other = rollouts_lib.collect_rollouts(
+            env_name, policy, num_rollouts=1, time_limit=0.2, seed=2
+        )
         assert not np.allclose(other.hand_position[0], r.hand_position[0])
 
 
 def test_sampling_uses_a_seeded_generator():
     policy = FeedbackPolicy()
-    a = rollouts_lib.collect_rollouts('baseline_pos_id2', policy, num_rollouts=2,
-                                      deterministic=False, time_limit=0.1, seed=3)
-    b = rollouts_lib.collect_rollouts('baseline_pos_id2', policy, num_rollouts=2,
-                                      deterministic=False, time_limit=0.1, seed=3)
+    a = rollouts_lib.collect_rollouts(
+        "baseline_pos_id2", policy, num_rollouts=2, deterministic=False, time_limit=0.1, seed=3
+    )
+    b = rollouts_lib.collect_rollouts(
+        "baseline_pos_id2", policy, num_rollouts=2, deterministic=False, time_limit=0.1, seed=3
+    )
     _assert_same(a, b)
     assert not np.allclose(a.hand_position[0], a.hand_position[1])
     assert not a.deterministic
 
 
 def test_movement_time_is_length_times_control_step_for_successes(tmp_path):
-    r = rollouts_lib.collect_rollouts('hybrid_pos_id2', ConstantPolicy(REACHING_COMMAND),
-                                      num_rollouts=6, batch_size=4, time_limit=1.0)
+    r = rollouts_lib.collect_rollouts(
+        "hybrid_pos_id2",
+        ConstantPolicy(REACHING_COMMAND),
+        num_rollouts=6,
+        batch_size=4,
+        time_limit=1.0,
+    )
     assert r.success.sum() >= 3
     for i in np.nonzero(r.success)[0]:
         assert r.lengths[i] < 101  # terminated before the time limit
         assert math.isclose(r.movement_time[i], (r.lengths[i] - 1) * 0.01)
         hand = r.hand_position[i][-1, :2]
-        assert np.linalg.norm(hand - np.asarray(arm_suite.EVALUATION_TARGET)[:2]) <= \
-            arm_suite.tolerance_for_index(2)
+        assert np.linalg.norm(
+            hand - np.asarray(arm_suite.EVALUATION_TARGET)[:2]
+        ) <= arm_suite.tolerance_for_index(2)
     assert len(set(r.lengths[r.success].tolist())) > 1  # noise varies the success time
-    path = r.save(tmp_path / 'r.npz')
+    path = r.save(tmp_path / "r.npz")
     loaded = rollouts_lib.Rollouts.load(path)
     _assert_same(r, loaded, exact=False)
     np.testing.assert_array_equal(loaded.seeds, r.seeds)
-    assert loaded.env_name == 'hybrid_pos_id2' and loaded.dt == 0.01
+    assert loaded.env_name == "hybrid_pos_id2" and loaded.dt == 0.01
 
 
 def test_bad_arguments():
-    with pytest.raises(ValueError, match='num_rollouts'):
-        rollouts_lib.collect_rollouts('baseline_pos_id2', ConstantPolicy(np.zeros(6)), 0)
+    with pytest.raises(ValueError, match="num_rollouts"):
+        rollouts_lib.collect_rollouts("baseline_pos_id2", ConstantPolicy(np.zeros(6)), 0)
 
     class Wrong(ConstantPolicy):
         obs_dim = 7
-    with pytest.raises(ValueError, match='observations'):
-        rollouts_lib.collect_rollouts('baseline_pos_id2', Wrong(np.zeros(6)), 1)
+
+    with pytest.raises(ValueError, match="observations"):
+        rollouts_lib.collect_rollouts("baseline_pos_id2", Wrong(np.zeros(6)), 1)
 
 
 def test_render_rollout_video(tmp_path):
-    path = rollouts_lib.render_rollout_video('baseline_pos_id2', ConstantPolicy(np.full(6, .3)),
-                                             tmp_path / 'v.gif', width=48, height=32,
-                                             max_steps=4)
+    path = rollouts_lib.render_rollout_video(
+        "baseline_pos_id2",
+        ConstantPolicy(np.full(6, 0.3)),
+        tmp_path / "v.gif",
+        width=48,
+        height=32,
+        max_steps=4,
+    )
     assert os.path.getsize(path) > 100
 
 
 def test_evaluate_rollouts_degenerate_inputs():
     policy = ConstantPolicy(REACHING_COMMAND)
     # Identical rollouts (noise-free, deterministic), all successful.
-    r = rollouts_lib.collect_rollouts('baseline_pos_id2', policy, num_rollouts=3, time_limit=1)
-    with pytest.warns(evaluate.EvaluationWarning, match='identical'):
+    r = rollouts_lib.collect_rollouts("baseline_pos_id2", policy, num_rollouts=3, time_limit=1)
+    with pytest.warns(evaluate.EvaluationWarning, match="identical"):
         results, arrays = evaluate.evaluate_rollouts(r)
-    assert results['num_kept'] == 3 and results['success_rate'] == 1.0
-    assert results['movement_time'] == pytest.approx(r.movement_time[0])
-    assert results['movement_time_std'] == 0.0
-    assert math.isfinite(results['p_line'])
-    assert arrays['mean_hand_position'].shape == (100, 3)
+    assert results["num_kept"] == 3 and results["success_rate"] == 1.0
+    assert results["movement_time"] == pytest.approx(r.movement_time[0])
+    assert results["movement_time_std"] == 0.0
+    assert math.isfinite(results["p_line"])
+    assert arrays["mean_hand_position"].shape == (100, 3)
     # Identical up to the rounding of a batched float32 policy: the filter keeps them all.
     for i in range(3):
         r.hand_position[i] = r.hand_position[i] + i * 1e-9
         r.speed[i] = r.speed[i] * (1 + i * 1e-9)
-    with pytest.warns(evaluate.EvaluationWarning, match='identical'):
+    with pytest.warns(evaluate.EvaluationWarning, match="identical"):
         results, _ = evaluate.evaluate_rollouts(r)
-    assert results['num_kept'] == 3
+    assert results["num_kept"] == 3
     # A single rollout that never succeeds.
-    r = rollouts_lib.collect_rollouts('hybrid_pos_id2', ConstantPolicy(np.zeros(6)),
-                                      num_rollouts=1, time_limit=0.1)
+    r = rollouts_lib.collect_rollouts(
+        "hybrid_pos_id2", ConstantPolicy(np.zeros(6)), num_rollouts=1, time_limit=0.1
+    )
     with pytest.warns(evaluate.EvaluationWarning) as record:
         results, _ = evaluate.evaluate_rollouts(r, num_points=20)
-    messages = ' '.join(str(w.message) for w in record)
-    assert 'single rollout' in messages and 'no rollout' in messages
-    assert math.isnan(results['movement_time']) and results['num_kept'] == 1
+    messages = " ".join(str(w.message) for w in record)
+    assert "single rollout" in messages and "no rollout" in messages
+    assert math.isnan(results["movement_time"]) and results["num_kept"] == 1
 
 
-@pytest.fixture(scope='module')
+@pytest.fixture(scope="module")
 def tiny_workdir(tmp_path_factory):
     """A tiny-preset workdir (agents.train's config.json) holding an untrained actor in the
     policy.npz layout of agents.policy.save_policy (random 16x16 weights: a valid policy that
     never reaches the target). Training it for real takes ~20 s."""
     from agents import train
-    workdir = str(tmp_path_factory.mktemp('tiny_run'))
-    train.resolve_run(workdir, env='hybrid_pos_vel_id3', preset='tiny')
+
+    workdir = str(tmp_path_factory.mktemp("tiny_run"))
+    train.resolve_run(workdir, env="hybrid_pos_vel_id3", preset="tiny")
     rng = np.random.default_rng(0)
     n = arm_suite.POLICY_SIZE
-    arrays = {'obs_mean': np.zeros(n, np.float32), 'obs_std': np.ones(n, np.float32),
-              'std_min': np.float32(1e-4), 'std_max': np.float32(1.0), 'steps': np.int64(0)}
+    arrays = {
+        "obs_mean": np.zeros(n, np.float32),
+        "obs_std": np.ones(n, np.float32),
+        "std_min": np.float32(1e-4),
+        "std_max": np.float32(1.0),
+        "steps": np.int64(0),
+    }
     for i, (a, b) in enumerate(((n, 16), (16, 16))):
-        arrays[f'hidden_{i}_w'] = (0.3 * rng.standard_normal((a, b))).astype(np.float32)
-        arrays[f'hidden_{i}_b'] = np.zeros(b, np.float32)
-    for head in ('mean', 'std'):
-        arrays[f'{head}_w'] = (0.3 * rng.standard_normal((16, 6))).astype(np.float32)
-        arrays[f'{head}_b'] = np.zeros(6, np.float32)
-    np.savez(os.path.join(workdir, 'policy.npz'), **arrays)
+        arrays[f"hidden_{i}_w"] = (0.3 * rng.standard_normal((a, b))).astype(np.float32)
+        arrays[f"hidden_{i}_b"] = np.zeros(b, np.float32)
+    for head in ("mean", "std"):
+        arrays[f"{head}_w"] = (0.3 * rng.standard_normal((16, 6))).astype(np.float32)
+        arrays[f"{head}_b"] = np.zeros(6, np.float32)
+    np.savez(os.path.join(workdir, "policy.npz"), **arrays)
     return workdir
 
 
 def _strict_json(path):
     def reject(constant):
-        raise ValueError(f'non-standard JSON constant {constant}')
+        raise ValueError(f"non-standard JSON constant {constant}")
+
     with open(path) as f:
         return json.load(f, parse_constant=reject)
 
 
 def test_evaluate_workdir_writes_metrics_and_figures(tiny_workdir):
-    with pytest.warns(evaluate.EvaluationWarning, match='no rollout'):
-        result = evaluate.evaluate_workdir(tiny_workdir, num_rollouts=20, video=False,
-                                           progress=False)
-    out = os.path.join(tiny_workdir, 'evaluation')
-    data = _strict_json(os.path.join(out, 'metrics.json'))
-    assert (data['model'], data['requirement'], data['index_of_difficulty']) == \
-        ('hybrid', 'pos_vel', 3)
-    assert data['env'] == 'hybrid_pos_vel_id3'
-    assert data['num_rollouts'] == 20 and 1 <= data['num_kept'] <= 20
-    assert data['success_rate'] == 0.0 and data['num_successful'] == 0
-    assert data['movement_time'] is None and math.isnan(result['movement_time'])
-    assert any('movement_time' in note for note in data['notes'])
-    assert data['u_triphasic'] in (0, 1)
-    assert set(data['u_triphasic_per_pair']) == {'S', 'B', 'E'}
-    for key in ('p_line', 'v_bell'):
+    with pytest.warns(evaluate.EvaluationWarning, match="no rollout"):
+        result = evaluate.evaluate_workdir(
+            tiny_workdir, num_rollouts=20, video=False, progress=False
+        )
+    out = os.path.join(tiny_workdir, "evaluation")
+    data = _strict_json(os.path.join(out, "metrics.json"))
+    assert (data["model"], data["requirement"], data["index_of_difficulty"]) == (
+        "hybrid",
+        "pos_vel",
+        3,
+    )
+    assert data["env"] == "hybrid_pos_vel_id3"
+    assert data["num_rollouts"] == 20 and 1 <= data["num_kept"] <= 20
+    assert data["success_rate"] == 0.0 and data["num_successful"] == 0
+    assert data["movement_time"] is None and math.isnan(result["movement_time"])
+    assert any("movement_time" in note for note in data["notes"])
+    assert data["u_triphasic"] in (0, 1)
+    assert set(data["u_triphasic_per_pair"]) == {"S", "B", "E"}
+    for key in ("p_line", "v_bell"):
         assert data[key] is None or isinstance(data[key], float)
     loaded = evaluate.load_metrics(tiny_workdir)
-    assert math.isnan(loaded['movement_time'])
-    for name in ('hand_paths', 'velocity_profiles', 'muscle_patterns'):
-        with open(os.path.join(out, f'{name}.png'), 'rb') as f:
+    assert math.isnan(loaded["movement_time"])
+    for name in ("hand_paths", "velocity_profiles", "muscle_patterns"):
+        with open(os.path.join(out, f"{name}.png"), "rb") as f:
             png = f.read()
         assert len(png) > 1000 and png[:8] == PNG_MAGIC, name
-    assert 'hybrid ID3' in open(os.path.join(out, 'table.md')).read()
-    assert os.path.exists(os.path.join(out, 'table.csv'))
-    assert not os.path.exists(os.path.join(out, 'rollout.gif'))
-    r = rollouts_lib.Rollouts.load(os.path.join(out, 'rollouts.npz'))
+    assert "hybrid ID3" in open(os.path.join(out, "table.md")).read()
+    assert os.path.exists(os.path.join(out, "table.csv"))
+    assert not os.path.exists(os.path.join(out, "rollout.gif"))
+    r = rollouts_lib.Rollouts.load(os.path.join(out, "rollouts.npz"))
     assert r.num_rollouts == 20
 
 
 def test_cli_error_for_workdir_without_policy(tmp_path):
-    proc = subprocess.run([sys.executable, '-m', 'analysis.evaluate', '--workdir',
-                           str(tmp_path), '--rollouts', '2', '--novideo'],
-                          capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "analysis.evaluate",
+            "--workdir",
+            str(tmp_path),
+            "--rollouts",
+            "2",
+            "--novideo",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 2, proc.stderr
-    assert 'error' in proc.stderr and 'policy' in proc.stderr
+    assert "error" in proc.stderr and "policy" in proc.stderr
 
 
 def test_fitts_from_cells():
-    cells = [dict(model='hybrid', requirement='pos_vel', index_of_difficulty=k,
-                  movement_time=0.2 + 0.1 * k) for k in (2, 3, 4, 5)]
-    cells.append(dict(model='baseline', requirement='pos', index_of_difficulty=2,
-                      movement_time=None))
-    cells.append(dict(model='baseline', requirement='pos', index_of_difficulty=3,
-                      movement_time=float('nan')))
+    cells = [
+        dict(
+            model="hybrid",
+            requirement="pos_vel",
+            index_of_difficulty=k,
+            movement_time=0.2 + 0.1 * k,
+        )
+        for k in (2, 3, 4, 5)
+    ]
+    cells.append(
+        dict(model="baseline", requirement="pos", index_of_difficulty=2, movement_time=None)
+    )
+    cells.append(
+        dict(model="baseline", requirement="pos", index_of_difficulty=3, movement_time=float("nan"))
+    )
     with warnings.catch_warnings():
-        warnings.simplefilter('ignore', metrics.MetricWarning)
+        warnings.simplefilter("ignore", metrics.MetricWarning)
         out = evaluate.fitts_from_cells(cells)
-    fit = out[('hybrid', 'pos_vel')]
-    assert fit['R_F'] == pytest.approx(1.0)
-    assert fit['a'] == pytest.approx(0.2) and fit['b'] == pytest.approx(0.1)
-    assert fit['ids'] == [2, 3, 4, 5]
-    assert math.isnan(out[('baseline', 'pos')]['R_F'])
+    fit = out[("hybrid", "pos_vel")]
+    assert fit["R_F"] == pytest.approx(1.0)
+    assert fit["a"] == pytest.approx(0.2) and fit["b"] == pytest.approx(0.1)
+    assert fit["ids"] == [2, 3, 4, 5]
+    assert math.isnan(out[("baseline", "pos")]["R_F"])

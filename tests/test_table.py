@@ -1,4 +1,5 @@
 """Tests of analysis.paper and analysis.table."""
+
 import csv
 import math
 
@@ -33,16 +34,42 @@ def _results():
     ids = (2, 3, 4, 5)
     out = []
     for k in ids:  # hybrid pos_vel_acc: full row with exact Fitts line
-        out.append({"model": "hybrid", "requirement": "pos_vel_acc", "index_of_difficulty": k,
-                    "p_line": 0.981, "v_bell": 0.9, "u_triphasic": 1,
-                    "u_triphasic_pairs": 2 if k == 5 else 1,
-                    "movement_time": 0.3 + 0.1 * k, "p_line_std": 0.012, "n_seeds": 3})
-    out.append({"model": "baseline", "requirement": "pos", "index_of_difficulty": 2,
-                "p_line": 0.95, "v_bell": float("nan"), "u_triphasic": 0,
-                "movement_time": 0.4})
-    out.append({"model": "baseline", "requirement": "pos", "index_of_difficulty": 4,
-                "p_line": 0.96, "v_bell": float("nan"), "u_triphasic": None,
-                "movement_time": 0.5})
+        out.append(
+            {
+                "model": "hybrid",
+                "requirement": "pos_vel_acc",
+                "index_of_difficulty": k,
+                "p_line": 0.981,
+                "v_bell": 0.9,
+                "u_triphasic": 1,
+                "u_triphasic_pairs": 2 if k == 5 else 1,
+                "movement_time": 0.3 + 0.1 * k,
+                "p_line_std": 0.012,
+                "n_seeds": 3,
+            }
+        )
+    out.append(
+        {
+            "model": "baseline",
+            "requirement": "pos",
+            "index_of_difficulty": 2,
+            "p_line": 0.95,
+            "v_bell": float("nan"),
+            "u_triphasic": 0,
+            "movement_time": 0.4,
+        }
+    )
+    out.append(
+        {
+            "model": "baseline",
+            "requirement": "pos",
+            "index_of_difficulty": 4,
+            "p_line": 0.96,
+            "v_bell": float("nan"),
+            "u_triphasic": None,
+            "movement_time": 0.5,
+        }
+    )
     return out
 
 
@@ -66,8 +93,9 @@ def test_format_cells():
 
 def test_build_and_write_table(tmp_path):
     results = _results()
-    md, csv_path, long_path = table.write_table(results, tmp_path / "t.md", tmp_path / "t.csv",
-                                                tmp_path / "long.csv")
+    md, csv_path, long_path = table.write_table(
+        results, tmp_path / "t.md", tmp_path / "t.csv", tmp_path / "long.csv"
+    )
     text = md.read_text()
     assert "nan" not in text.lower()
     assert "| p_line | pos_vel_acc |" in text
@@ -106,8 +134,15 @@ def test_table_rejects_bad_results():
 
 
 def test_r_f_constant_movement_time_is_dash():
-    results = [{"model": "baseline", "requirement": "pos_vel", "index_of_difficulty": k,
-                "movement_time": 0.5} for k in (2, 3, 4)]
+    results = [
+        {
+            "model": "baseline",
+            "requirement": "pos_vel",
+            "index_of_difficulty": k,
+            "movement_time": 0.5,
+        }
+        for k in (2, 3, 4)
+    ]
     cells, notes = table.format_cells(results)
     assert cells[("R_F", "pos_vel", "baseline", "all")] == "- (0.956)"
     assert any("undefined" in n for n in notes)

@@ -16,145 +16,183 @@ from agents import load_policy, train as train_lib
 from agents.config import apply_overrides
 from agents.presets import PRESETS
 
-ENV = 'baseline_pos_id2'
+ENV = "baseline_pos_id2"
 
 
 def _rows(workdir):
-  with open(os.path.join(workdir, 'log.csv'), newline='') as f:
-    return list(csv.DictReader(f))
+    with open(os.path.join(workdir, "log.csv"), newline="") as f:
+        return list(csv.DictReader(f))
 
 
 def test_short_run_writes_logs_checkpoint_and_policy(tmp_path):
-  workdir = str(tmp_path / 'run')
-  summary = train_lib.train(workdir, env=ENV, preset='tiny', progress=False)
-  assert summary['steps'] == PRESETS['tiny'].total_steps
-  rows = _rows(workdir)
-  assert [int(r['step']) for r in rows] == [500, 1000]
-  for key in ('eval_success', 'critic_loss', 'temperature', 'steps_per_s', 'learner_share'):
-    assert rows[-1][key] != ''
-  assert np.isfinite(float(rows[-1]['critic_loss']))
-  assert ckpt.latest(os.path.join(workdir, 'checkpoints')).endswith('step_1000')
-  policy = load_policy(workdir)
-  assert policy.env_name == ENV and policy.steps == 1000
-  obs = np.zeros((3, policy.obs_dim), np.float32)
-  commands = policy(obs)
-  assert commands.shape == (3, 6) and commands.min() >= 0 and commands.max() <= 1
-  sampled = policy(obs, deterministic=False, rng=np.random.default_rng(0))
-  assert not np.allclose(sampled, commands)
-  # A finished run returns its summary without training again.
-  again = train_lib.train(workdir, progress=False)
-  assert again['wall_s'] == summary['wall_s']
+    workdir = str(tmp_path / "run")
+    summary = train_lib.train(workdir, env=ENV, preset="tiny", progress=False)
+    assert summary["steps"] == PRESETS["tiny"].total_steps
+    rows = _rows(workdir)
+    assert [int(r["step"]) for r in rows] == [500, 1000]
+    for key in ("eval_success", "critic_loss", "temperature", "steps_per_s", "learner_share"):
+        assert rows[-1][key] != ""
+    assert np.isfinite(float(rows[-1]["critic_loss"]))
+    assert ckpt.latest(os.path.join(workdir, "checkpoints")).endswith("step_1000")
+    policy = load_policy(workdir)
+    assert policy.env_name == ENV and policy.steps == 1000
+    obs = np.zeros((3, policy.obs_dim), np.float32)
+    commands = policy(obs)
+    assert commands.shape == (3, 6) and commands.min() >= 0 and commands.max() <= 1
+    sampled = policy(obs, deterministic=False, rng=np.random.default_rng(0))
+    assert not np.allclose(sampled, commands)
+    # A finished run returns its summary without training again.
+    again = train_lib.train(workdir, progress=False)
+    assert again["wall_s"] == summary["wall_s"]
 
 
 def test_same_seed_same_first_losses_other_seed_differs(tmp_path):
-  def first_row(name, seed):
-    workdir = str(tmp_path / name)
-    train_lib.train(workdir, env=ENV, seed=seed, preset='tiny', progress=False,
-                    overrides=['total_steps=500'])
-    return _rows(workdir)[0]
-  a, b, c = first_row('a', 3), first_row('b', 3), first_row('c', 4)
-  for key in ('critic_loss', 'actor_loss', 'train_return', 'q_mean'):
-    assert a[key] == b[key], key
-  assert a['critic_loss'] != c['critic_loss']
+    def first_row(name, seed):
+        workdir = str(tmp_path / name)
+        train_lib.train(
+            workdir,
+            env=ENV,
+            seed=seed,
+            preset="tiny",
+            progress=False,
+            overrides=["total_steps=500"],
+        )
+        return _rows(workdir)[0]
+
+    a, b, c = first_row("a", 3), first_row("b", 3), first_row("c", 4)
+    for key in ("critic_loss", "actor_loss", "train_return", "q_mean"):
+        assert a[key] == b[key], key
+    assert a["critic_loss"] != c["critic_loss"]
 
 
 class _Killed(Exception):
-  pass
+    pass
 
 
 def test_resume_after_kill_continues_step_count(tmp_path):
-  workdir = str(tmp_path / 'run')
-  overrides = ['total_steps=2000', 'eval_every=500', 'checkpoint_every=500']
+    workdir = str(tmp_path / "run")
+    overrides = ["total_steps=2000", "eval_every=500", "checkpoint_every=500"]
 
-  def kill_after_1200(trainer):
-    if trainer.steps >= 1200:
-      raise _Killed
-  with pytest.raises(_Killed):
-    train_lib.train(workdir, env=ENV, preset='tiny', overrides=overrides, progress=False,
-                    on_iteration=kill_after_1200)
-  assert not os.path.exists(os.path.join(workdir, 'summary.json'))
-  resumed_from = []
-  summary = train_lib.train(workdir, progress=False,
-                            on_iteration=lambda t: resumed_from.append(t.steps))
-  assert resumed_from[0] == 1000 + PRESETS['tiny'].num_envs  # lost at most one interval
-  assert summary['steps'] == 2000
-  steps = [int(r['step']) for r in _rows(workdir)]
-  assert steps == [500, 1000, 1500, 2000]  # the row logged after the checkpoint is not doubled
+    def kill_after_1200(trainer):
+        if trainer.steps >= 1200:
+            raise _Killed
+
+    with pytest.raises(_Killed):
+        train_lib.train(
+            workdir,
+            env=ENV,
+            preset="tiny",
+            overrides=overrides,
+            progress=False,
+            on_iteration=kill_after_1200,
+        )
+    assert not os.path.exists(os.path.join(workdir, "summary.json"))
+    resumed_from = []
+    summary = train_lib.train(
+        workdir, progress=False, on_iteration=lambda t: resumed_from.append(t.steps)
+    )
+    assert resumed_from[0] == 1000 + PRESETS["tiny"].num_envs  # lost at most one interval
+    assert summary["steps"] == 2000
+    steps = [int(r["step"]) for r in _rows(workdir)]
+    assert steps == [500, 1000, 1500, 2000]  # the row logged after the checkpoint is not doubled
 
 
 def test_sigkill_mid_run_then_resume_with_workdir_alone(tmp_path):
-  workdir = str(tmp_path / 'run')
-  cmd = [sys.executable, '-m', 'agents.train', f'--workdir={workdir}', '--noprogress']
-  proc = subprocess.Popen(cmd + [f'--env={ENV}', '--preset=tiny', '--set=total_steps=100000',
-                                 '--set=checkpoint_every=500', '--set=eval_every=50000'],
-                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-  deadline = time.time() + 120
-  ckpt_dir = os.path.join(workdir, 'checkpoints')
-  while time.time() < deadline:
-    path = os.path.exists(ckpt_dir) and ckpt.latest(ckpt_dir)
-    if path and int(path.rsplit('_', 1)[1]) >= 1000:
-      break
-    time.sleep(0.2)
-  proc.send_signal(signal.SIGKILL)
-  proc.wait()
-  killed_at = int(ckpt.latest(ckpt_dir).rsplit('_', 1)[1])
-  assert killed_at >= 1000
-  _, meta = ckpt.load(ckpt.latest(ckpt_dir))
-  assert meta['steps'] == killed_at
-  # Resume for a little more, with only --workdir (+ a larger budget is not allowed; so
-  # resume in-process with a hook that stops after a few iterations).
-  seen = []
+    workdir = str(tmp_path / "run")
+    cmd = [sys.executable, "-m", "agents.train", f"--workdir={workdir}", "--noprogress"]
+    proc = subprocess.Popen(
+        cmd
+        + [
+            f"--env={ENV}",
+            "--preset=tiny",
+            "--set=total_steps=100000",
+            "--set=checkpoint_every=500",
+            "--set=eval_every=50000",
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    deadline = time.time() + 120
+    ckpt_dir = os.path.join(workdir, "checkpoints")
+    while time.time() < deadline:
+        path = os.path.exists(ckpt_dir) and ckpt.latest(ckpt_dir)
+        if path and int(path.rsplit("_", 1)[1]) >= 1000:
+            break
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    killed_at = int(ckpt.latest(ckpt_dir).rsplit("_", 1)[1])
+    assert killed_at >= 1000
+    _, meta = ckpt.load(ckpt.latest(ckpt_dir))
+    assert meta["steps"] == killed_at
+    # Resume for a little more, with only --workdir (+ a larger budget is not allowed; so
+    # resume in-process with a hook that stops after a few iterations).
+    seen = []
 
-  def stop(trainer):
-    seen.append(trainer.steps)
-    if len(seen) >= 3:
-      raise _Killed
-  with pytest.raises(_Killed):
-    train_lib.train(workdir, progress=False, on_iteration=stop)
-  assert seen[0] == killed_at + PRESETS['tiny'].num_envs
+    def stop(trainer):
+        seen.append(trainer.steps)
+        if len(seen) >= 3:
+            raise _Killed
+
+    with pytest.raises(_Killed):
+        train_lib.train(workdir, progress=False, on_iteration=stop)
+    assert seen[0] == killed_at + PRESETS["tiny"].num_envs
 
 
 def test_corrupted_and_incompatible_checkpoints_raise(tmp_path):
-  workdir = str(tmp_path / 'run')
-  train_lib.train(workdir, env=ENV, preset='tiny', progress=False,
-                  overrides=['total_steps=500', 'checkpoint_every=500'])
-  os.remove(os.path.join(workdir, 'summary.json'))
-  latest = ckpt.latest(os.path.join(workdir, 'checkpoints'))
-  arrays_path = os.path.join(latest, 'arrays.npz')
-  with open(arrays_path, 'r+b') as f:
-    f.truncate(os.path.getsize(arrays_path) // 2)
-  with pytest.raises(ckpt.CheckpointError, match='corrupted'):
-    train_lib.train(workdir, progress=False)
-  # A checkpoint from different network sizes is refused, never silently restarted.
-  with open(os.path.join(workdir, 'config.json')) as f:
-    saved = json.load(f)
-  other = str(tmp_path / 'other')
-  train_lib.train(other, env=ENV, preset='tiny', progress=False,
-                  overrides=['total_steps=500', 'mpo.hidden_sizes=8,8'])
-  os.remove(os.path.join(other, 'summary.json'))
-  with open(os.path.join(other, 'config.json'), 'w') as f:
-    json.dump(dict(saved, config=dict(saved['config'], total_steps=1000)), f)
-  with pytest.raises(ckpt.CheckpointError, match='shape'):
-    train_lib.train(other, progress=False)
+    workdir = str(tmp_path / "run")
+    train_lib.train(
+        workdir,
+        env=ENV,
+        preset="tiny",
+        progress=False,
+        overrides=["total_steps=500", "checkpoint_every=500"],
+    )
+    os.remove(os.path.join(workdir, "summary.json"))
+    latest = ckpt.latest(os.path.join(workdir, "checkpoints"))
+    arrays_path = os.path.join(latest, "arrays.npz")
+    with open(arrays_path, "r+b") as f:
+        f.truncate(os.path.getsize(arrays_path) // 2)
+    with pytest.raises(ckpt.CheckpointError, match="corrupted"):
+        train_lib.train(workdir, progress=False)
+    # A checkpoint from different network sizes is refused, never silently restarted.
+    with open(os.path.join(workdir, "config.json")) as f:
+        saved = json.load(f)
+    other = str(tmp_path / "other")
+    train_lib.train(
+        other,
+        env=ENV,
+        preset="tiny",
+        progress=False,
+        overrides=["total_steps=500", "mpo.hidden_sizes=8,8"],
+    )
+    os.remove(os.path.join(other, "summary.json"))
+    with open(os.path.join(other, "config.json"), "w") as f:
+        json.dump(dict(saved, config=dict(saved["config"], total_steps=1000)), f)
+    with pytest.raises(ckpt.CheckpointError, match="shape"):
+        train_lib.train(other, progress=False)
 
 
 def test_bad_input_errors(tmp_path):
-  with pytest.raises(ValueError, match='give --env'):
-    train_lib.train(str(tmp_path / 'empty'), progress=False)
-  with pytest.raises(ValueError, match='unknown environment'):
-    train_lib.train(str(tmp_path / 'x'), env='baseline_pos_id9', progress=False)
-  with pytest.raises(ValueError, match='unknown preset'):
-    train_lib.train(str(tmp_path / 'y'), env=ENV, preset='huge', progress=False)
-  with pytest.raises(ValueError, match='valid mpo fields'):
-    apply_overrides(PRESETS['tiny'], ['mpo.batchsize=3'])
-  with pytest.raises(ValueError, match='cannot parse'):
-    apply_overrides(PRESETS['tiny'], ['num_envs=many'])
-  with pytest.raises(ValueError, match='positive integer'):
-    apply_overrides(PRESETS['tiny'], ['num_envs=0'])
-  workdir = str(tmp_path / 'run')
-  train_lib.train(workdir, env=ENV, preset='tiny', progress=False, overrides=['total_steps=500'])
-  with pytest.raises(ValueError, match='different settings'):
-    train_lib.train(workdir, env='hybrid_pos_id2', progress=False)
-  result = subprocess.run([sys.executable, '-m', 'agents.train', f'--workdir={tmp_path}/new'],
-                          capture_output=True, text=True)
-  assert result.returncode == 2 and 'give --env' in result.stderr
+    with pytest.raises(ValueError, match="give --env"):
+        train_lib.train(str(tmp_path / "empty"), progress=False)
+    with pytest.raises(ValueError, match="unknown environment"):
+        train_lib.train(str(tmp_path / "x"), env="baseline_pos_id9", progress=False)
+    with pytest.raises(ValueError, match="unknown preset"):
+        train_lib.train(str(tmp_path / "y"), env=ENV, preset="huge", progress=False)
+    with pytest.raises(ValueError, match="valid mpo fields"):
+        apply_overrides(PRESETS["tiny"], ["mpo.batchsize=3"])
+    with pytest.raises(ValueError, match="cannot parse"):
+        apply_overrides(PRESETS["tiny"], ["num_envs=many"])
+    with pytest.raises(ValueError, match="positive integer"):
+        apply_overrides(PRESETS["tiny"], ["num_envs=0"])
+    workdir = str(tmp_path / "run")
+    train_lib.train(workdir, env=ENV, preset="tiny", progress=False, overrides=["total_steps=500"])
+    with pytest.raises(ValueError, match="different settings"):
+        train_lib.train(workdir, env="hybrid_pos_id2", progress=False)
+    result = subprocess.run(
+        [sys.executable, "-m", "agents.train", f"--workdir={tmp_path}/new"],
+        capture_output=True,
+        text=True,
+    )
+    assert result.returncode == 2 and "give --env" in result.stderr

@@ -4,6 +4,7 @@ A jitted single-state JAX call costs ~110-210 us on this CPU versus ~10-14 us fo
 (reference.md), so the actor runs in numpy on params copied out of the learner after each
 update round. Matches `networks.actor_apply` to float32 rounding.
 """
+
 from typing import Dict, List, Tuple
 
 import numpy as np
@@ -25,8 +26,9 @@ def numpy_actor_params(state_or_params) -> Dict[str, object]:
     return {"hidden": hidden, "mean": as_np(params["mean"]), "std": as_np(params["std"])}
 
 
-def policy_mean_std(np_params, obs_mean, obs_std, obs, std_min: float = 1e-4,
-                    std_max: float = 1.0) -> Tuple[np.ndarray, np.ndarray]:
+def policy_mean_std(
+    np_params, obs_mean, obs_std, obs, std_min: float = 1e-4, std_max: float = 1.0
+) -> Tuple[np.ndarray, np.ndarray]:
     """Gaussian policy at obs (W, obs_dim) -> (mean (W, A), std (W, A)), float32.
 
     obs_mean/obs_std (obs_dim,) are the learner's normaliser statistics; std_min/std_max must

@@ -3,6 +3,7 @@
 Every value the learner, the replay and the training loop read lives here (reference.md
 section 3). Raw duals are stored before the softplus map: dual = softplus(raw) + 1e-8.
 """
+
 import dataclasses
 from typing import Tuple
 
@@ -52,9 +53,17 @@ class MPOConfig:
         # Tuples keep the dataclass hashable; accept a list for convenience.
         object.__setattr__(self, "hidden_sizes", tuple(int(h) for h in self.hidden_sizes))
         if not self.hidden_sizes or any(h <= 0 for h in self.hidden_sizes):
-            raise ValueError(f"hidden_sizes must be non-empty positive ints, got {self.hidden_sizes}")
-        for name in ("num_samples", "n_step", "replay_size", "batch_size", "batch_iterations",
-                     "steps_between_batches"):
+            raise ValueError(
+                f"hidden_sizes must be non-empty positive ints, got {self.hidden_sizes}"
+            )
+        for name in (
+            "num_samples",
+            "n_step",
+            "replay_size",
+            "batch_size",
+            "batch_iterations",
+            "steps_between_batches",
+        ):
             value = getattr(self, name)
             if isinstance(value, bool) or int(value) != value or value <= 0:
                 raise ValueError(f"{name} must be a positive integer, got {value!r}")
@@ -63,8 +72,18 @@ class MPOConfig:
         if isinstance(sbb, bool) or int(sbb) != sbb or sbb < 0:
             raise ValueError(f"steps_before_batches must be an integer >= 0, got {sbb!r}")
         object.__setattr__(self, "steps_before_batches", int(sbb))
-        for name in ("actor_lr", "critic_lr", "dual_lr", "epsilon", "epsilon_penalty",
-                     "epsilon_mean", "epsilon_std", "std_min", "std_max", "obs_std_floor"):
+        for name in (
+            "actor_lr",
+            "critic_lr",
+            "dual_lr",
+            "epsilon",
+            "epsilon_penalty",
+            "epsilon_mean",
+            "epsilon_std",
+            "std_min",
+            "std_max",
+            "obs_std_floor",
+        ):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
         if self.std_min > self.std_max:
@@ -74,7 +93,9 @@ class MPOConfig:
         if not 0 <= self.discount <= 1:
             raise ValueError(f"discount must be in [0, 1], got {self.discount!r}")
         if self.batch_size > self.replay_size:
-            raise ValueError(f"batch_size ({self.batch_size}) exceeds replay_size ({self.replay_size})")
+            raise ValueError(
+                f"batch_size ({self.batch_size}) exceeds replay_size ({self.replay_size})"
+            )
 
     def replace(self, **kw) -> "MPOConfig":
         """A copy with some fields changed; unknown names raise ValueError listing valid ones."""

@@ -8,6 +8,7 @@ function of (state, batches), so it can be `jax.vmap`-ed over a population of ag
 Batches are dicts (INTERFACES.md): observation (B, D), action (B, A) in [-1, 1] agent space,
 reward (B,), discount (B,) = gamma^k or 0 at termination, next_observation (B, D).
 """
+
 from typing import Any, Dict, NamedTuple, Tuple
 
 import jax
@@ -24,6 +25,7 @@ DUAL_KEYS = ("log_temperature", "log_alpha_mean", "log_alpha_std", "log_penalty_
 
 class LearnerState(NamedTuple):
     """Everything an update needs, as one pytree of arrays (vmap/checkpoint friendly)."""
+
     actor_params: Any
     critic_params: Any
     target_actor_params: Any
@@ -40,8 +42,7 @@ class LearnerState(NamedTuple):
 
 def _optimizers(config: MPOConfig):
     """Adam per part, PyTorch defaults (betas 0.9/0.999, eps 1e-8), no gradient clipping."""
-    return (optax.adam(config.actor_lr), optax.adam(config.critic_lr),
-            optax.adam(config.dual_lr))
+    return (optax.adam(config.actor_lr), optax.adam(config.critic_lr), optax.adam(config.dual_lr))
 
 
 def init_learner(key, obs_dim: int, act_dim: int, config: MPOConfig) -> LearnerState:
@@ -61,36 +62,49 @@ def init_learner(key, obs_dim: int, act_dim: int, config: MPOConfig) -> LearnerS
         "log_temperature": jnp.full((1,), config.init_log_temperature, jnp.float32),
         "log_alpha_mean": jnp.full((dual_dim,), config.init_log_alpha_mean, jnp.float32),
         "log_alpha_std": jnp.full((dual_dim,), config.init_log_alpha_std, jnp.float32),
-        "log_penalty_temperature": jnp.full((1,), config.init_log_penalty_temperature,
-                                            jnp.float32),
+        "log_penalty_temperature": jnp.full((1,), config.init_log_penalty_temperature, jnp.float32),
     }
     actor_opt, critic_opt, dual_opt = _optimizers(config)
     return LearnerState(
-        actor_params=actor, critic_params=critic,
+        actor_params=actor,
+        critic_params=critic,
         target_actor_params=jax.tree.map(jnp.array, actor),
         target_critic_params=jax.tree.map(jnp.array, critic),
-        actor_opt_state=actor_opt.init(actor), critic_opt_state=critic_opt.init(critic),
-        dual_opt_state=dual_opt.init(duals), duals=duals,
-        obs_mean=jnp.zeros((obs_dim,), jnp.float32), obs_std=jnp.ones((obs_dim,), jnp.float32),
-        key=k_state, steps=jnp.zeros((), jnp.int32))
+        actor_opt_state=actor_opt.init(actor),
+        critic_opt_state=critic_opt.init(critic),
+        dual_opt_state=dual_opt.init(duals),
+        duals=duals,
+        obs_mean=jnp.zeros((obs_dim,), jnp.float32),
+        obs_std=jnp.ones((obs_dim,), jnp.float32),
+        key=k_state,
+        steps=jnp.zeros((), jnp.int32),
+    )
 
 
 def set_normalizer(state: LearnerState, mean, std) -> LearnerState:
     """Inject fresh observation statistics (D,) (or (P, D) for a vmapped population)."""
-    return state._replace(obs_mean=jnp.asarray(mean, jnp.float32),
-                          obs_std=jnp.asarray(std, jnp.float32))
+    return state._replace(
+        obs_mean=jnp.asarray(mean, jnp.float32), obs_std=jnp.asarray(std, jnp.float32)
+    )
 
 
 def _sample_target_actions(state: LearnerState, key, obs, config: MPOConfig):
     """N actions per state from the target policy: ((N, B, A), target mean (B, A), std (B, A))."""
-    mean, std = networks.actor_apply(state.target_actor_params, state.obs_mean, state.obs_std,
-                                     obs, config.std_min, config.std_max)
+    mean, std = networks.actor_apply(
+        state.target_actor_params,
+        state.obs_mean,
+        state.obs_std,
+        obs,
+        config.std_min,
+        config.std_max,
+    )
     noise = jax.random.normal(key, (config.num_samples,) + mean.shape, mean.dtype)
     return mean + std * noise, mean, std
 
 
-def sgd_step(state: LearnerState, batch: Dict[str, jnp.ndarray],
-             config: MPOConfig) -> Tuple[LearnerState, Dict[str, jnp.ndarray]]:
+def sgd_step(
+    state: LearnerState, batch: Dict[str, jnp.ndarray], config: MPOConfig
+) -> Tuple[LearnerState, Dict[str, jnp.ndarray]]:
     """One MPO gradient step on a batch; pure (jit/scan/vmap friendly).
 
     Returns (new state, metrics of scalars computed before the step, as Tonic logs them).
@@ -105,8 +119,9 @@ def sgd_step(state: LearnerState, batch: Dict[str, jnp.ndarray],
     # one (N, 2B) evaluation is exactly Tonic's two separate evaluations, in one matmul chain.
     both_obs = jnp.concatenate([next_obs, obs], axis=0)
     actions, target_mean, target_std = _sample_target_actions(state, k_samples, both_obs, config)
-    target_q = networks.critic_apply(state.target_critic_params, state.obs_mean, state.obs_std,
-                                     both_obs, actions)  # (N, 2B)
+    target_q = networks.critic_apply(
+        state.target_critic_params, state.obs_mean, state.obs_std, both_obs, actions
+    )  # (N, 2B)
     next_q, q_samples = target_q[:, :batch_size], target_q[:, batch_size:]
     actions = actions[:, batch_size:]
     target_mean, target_std = target_mean[batch_size:], target_std[batch_size:]
@@ -119,22 +134,36 @@ def sgd_step(state: LearnerState, batch: Dict[str, jnp.ndarray],
         return losses.critic_loss(q, returns), q
 
     (critic_loss, q), critic_grads = jax.value_and_grad(critic_loss_fn, has_aux=True)(
-        state.critic_params)
+        state.critic_params
+    )
     updates, critic_opt_state = critic_opt.update(critic_grads, state.critic_opt_state)
     critic_params = optax.apply_updates(state.critic_params, updates)
 
     # Actor + duals: one loss, differentiated w.r.t. both (Tonic calls backward once).
     def actor_loss_fn(actor_params, duals):
         online_mean, online_std = networks.actor_apply(
-            actor_params, state.obs_mean, state.obs_std, obs, config.std_min, config.std_max)
+            actor_params, state.obs_mean, state.obs_std, obs, config.std_min, config.std_max
+        )
         loss, aux = losses.mpo_loss(
-            online_mean, online_std, target_mean, target_std, actions, q_samples, duals,
-            config.epsilon, config.epsilon_penalty, config.epsilon_mean, config.epsilon_std,
-            config.per_dim_constraining, config.action_penalization)
+            online_mean,
+            online_std,
+            target_mean,
+            target_std,
+            actions,
+            q_samples,
+            duals,
+            config.epsilon,
+            config.epsilon_penalty,
+            config.epsilon_mean,
+            config.epsilon_std,
+            config.per_dim_constraining,
+            config.action_penalization,
+        )
         return loss, (aux, online_std)
 
     (_, (aux, online_std)), (actor_grads, dual_grads) = jax.value_and_grad(
-        actor_loss_fn, argnums=(0, 1), has_aux=True)(state.actor_params, state.duals)
+        actor_loss_fn, argnums=(0, 1), has_aux=True
+    )(state.actor_params, state.duals)
     updates, actor_opt_state = actor_opt.update(actor_grads, state.actor_opt_state)
     actor_params = optax.apply_updates(state.actor_params, updates)
     updates, dual_opt_state = dual_opt.update(dual_grads, state.dual_opt_state)
@@ -146,12 +175,19 @@ def sgd_step(state: LearnerState, batch: Dict[str, jnp.ndarray],
     tau = config.target_tau
     polyak = lambda t, o: (1.0 - tau) * t + tau * o
     new_state = LearnerState(
-        actor_params=actor_params, critic_params=critic_params,
+        actor_params=actor_params,
+        critic_params=critic_params,
         target_actor_params=jax.tree.map(polyak, state.target_actor_params, actor_params),
         target_critic_params=jax.tree.map(polyak, state.target_critic_params, critic_params),
-        actor_opt_state=actor_opt_state, critic_opt_state=critic_opt_state,
-        dual_opt_state=dual_opt_state, duals=duals, obs_mean=state.obs_mean,
-        obs_std=state.obs_std, key=key, steps=state.steps + 1)
+        actor_opt_state=actor_opt_state,
+        critic_opt_state=critic_opt_state,
+        dual_opt_state=dual_opt_state,
+        duals=duals,
+        obs_mean=state.obs_mean,
+        obs_std=state.obs_std,
+        key=key,
+        steps=state.steps + 1,
+    )
 
     metrics = {
         "critic_loss": critic_loss,
@@ -189,8 +225,10 @@ def make_update_round(config: MPOConfig):
         batches = {k: jnp.asarray(batches[k], jnp.float32) for k in BATCH_KEYS}
         length = batches["observation"].shape[0]
         if length != config.batch_iterations:
-            raise ValueError(f"batches have leading length {length}, expected "
-                             f"batch_iterations={config.batch_iterations}")
+            raise ValueError(
+                f"batches have leading length {length}, expected "
+                f"batch_iterations={config.batch_iterations}"
+            )
         state, metrics = jax.lax.scan(step, state, batches)
         return state, jax.tree.map(jnp.mean, metrics)
 

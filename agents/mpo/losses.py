@@ -9,6 +9,7 @@ mean/std M-step. [MO-MPO] Abdolmaleki et al. 2020 (arXiv:2005.07513): action pen
 second objective. Tonic and Acme implement exactly these. Shapes: N action samples per state,
 B states, A action dimensions.
 """
+
 import math
 from typing import Dict, NamedTuple, Tuple
 
@@ -24,8 +25,9 @@ def dual_from_raw(raw: jnp.ndarray) -> jnp.ndarray:
     return jax.nn.softplus(raw) + MPO_FLOAT_EPSILON
 
 
-def weights_and_temperature_loss(q: jnp.ndarray, epsilon: float,
-                                 temperature: jnp.ndarray) -> Tuple[jnp.ndarray, jnp.ndarray]:
+def weights_and_temperature_loss(
+    q: jnp.ndarray, epsilon: float, temperature: jnp.ndarray
+) -> Tuple[jnp.ndarray, jnp.ndarray]:
     """Non-parametric E-step [MPO].
 
     q: (N, B) values of N sampled actions per state (treated as constants).
@@ -62,12 +64,16 @@ def gaussian_log_prob(x, mean, std) -> jnp.ndarray:
 
 def gaussian_kl(mean_p, std_p, mean_q, std_q) -> jnp.ndarray:
     """Elementwise KL(N(mean_p, std_p) || N(mean_q, std_q)), closed form."""
-    return (jnp.log(std_q / std_p) + (jnp.square(std_p) + jnp.square(mean_p - mean_q))
-            / (2.0 * jnp.square(std_q)) - 0.5)
+    return (
+        jnp.log(std_q / std_p)
+        + (jnp.square(std_p) + jnp.square(mean_p - mean_q)) / (2.0 * jnp.square(std_q))
+        - 0.5
+    )
 
 
-def decoupled_policy_losses(online_mean, online_std, target_mean, target_std, actions,
-                            weights) -> Tuple[jnp.ndarray, jnp.ndarray]:
+def decoupled_policy_losses(
+    online_mean, online_std, target_mean, target_std, actions, weights
+) -> Tuple[jnp.ndarray, jnp.ndarray]:
     """Decoupled Gaussian M-step [MPO] with the mean/std split of [RE-PI].
 
     online_* / target_*: (B, A); actions (N, B, A) sampled from the target policy;
@@ -84,8 +90,9 @@ def decoupled_policy_losses(online_mean, online_std, target_mean, target_std, ac
     return mean_loss, std_loss
 
 
-def decoupled_kl(online_mean, online_std, target_mean, target_std,
-                 per_dim: bool = True) -> Tuple[jnp.ndarray, jnp.ndarray]:
+def decoupled_kl(
+    online_mean, online_std, target_mean, target_std, per_dim: bool = True
+) -> Tuple[jnp.ndarray, jnp.ndarray]:
     """KL(target || fixed-std) and KL(target || fixed-mean), averaged over the batch.
 
     Inputs (B, A). With per_dim each result is (A,) (one trust region per action dimension,
@@ -100,8 +107,9 @@ def decoupled_kl(online_mean, online_std, target_mean, target_std,
     return kl_mean.mean(axis=0), kl_std.mean(axis=0)
 
 
-def kl_and_dual_losses(kl: jnp.ndarray, alpha: jnp.ndarray,
-                       epsilon: float) -> Tuple[jnp.ndarray, jnp.ndarray]:
+def kl_and_dual_losses(
+    kl: jnp.ndarray, alpha: jnp.ndarray, epsilon: float
+) -> Tuple[jnp.ndarray, jnp.ndarray]:
     """Lagrangian of the M-step trust region [MPO, RE-PI]: max_pi min_alpha L = J - alpha (KL - eps).
 
     kl (A,) batch-averaged KL, alpha (A,) its multipliers.
@@ -125,10 +133,21 @@ class MPOLossAux(NamedTuple):
     alpha_std: jnp.ndarray
 
 
-def mpo_loss(online_mean, online_std, target_mean, target_std, actions, q, duals: Dict,
-             epsilon: float, epsilon_penalty: float, epsilon_mean: float, epsilon_std: float,
-             per_dim_constraining: bool = True,
-             action_penalization: bool = True) -> Tuple[jnp.ndarray, MPOLossAux]:
+def mpo_loss(
+    online_mean,
+    online_std,
+    target_mean,
+    target_std,
+    actions,
+    q,
+    duals: Dict,
+    epsilon: float,
+    epsilon_penalty: float,
+    epsilon_mean: float,
+    epsilon_std: float,
+    per_dim_constraining: bool = True,
+    action_penalization: bool = True,
+) -> Tuple[jnp.ndarray, MPOLossAux]:
     """Total actor + dual loss of one MPO step (Tonic's MaximumAPosterioriPolicyOptimization).
 
     online_*/target_* (B, A); actions (N, B, A) from the target policy; q (N, B) target-critic
@@ -146,26 +165,45 @@ def mpo_loss(online_mean, online_std, target_mean, target_std, actions, q, duals
     weights, temperature_loss = weights_and_temperature_loss(q, epsilon, temperature[0])
     if action_penalization:
         penalty_weights, penalty_loss = weights_and_temperature_loss(
-            action_penalty_cost(actions), epsilon_penalty, penalty_temperature[0])
+            action_penalty_cost(actions), epsilon_penalty, penalty_temperature[0]
+        )
         weights = weights + penalty_weights
         temperature_loss = temperature_loss + penalty_loss
 
     mean_loss, std_loss = decoupled_policy_losses(
-        online_mean, online_std, target_mean, target_std, actions, weights)
-    kl_mean, kl_std = decoupled_kl(online_mean, online_std, target_mean, target_std,
-                                   per_dim_constraining)
+        online_mean, online_std, target_mean, target_std, actions, weights
+    )
+    kl_mean, kl_std = decoupled_kl(
+        online_mean, online_std, target_mean, target_std, per_dim_constraining
+    )
     kl_mean_loss, alpha_mean_loss = kl_and_dual_losses(kl_mean, alpha_mean, epsilon_mean)
     kl_std_loss, alpha_std_loss = kl_and_dual_losses(kl_std, alpha_std, epsilon_std)
 
-    loss = (mean_loss + std_loss + kl_mean_loss + kl_std_loss
-            + alpha_mean_loss + alpha_std_loss + temperature_loss)
-    aux = MPOLossAux(mean_loss, std_loss, kl_mean, kl_std, temperature[0],
-                     penalty_temperature[0], alpha_mean, alpha_std)
+    loss = (
+        mean_loss
+        + std_loss
+        + kl_mean_loss
+        + kl_std_loss
+        + alpha_mean_loss
+        + alpha_std_loss
+        + temperature_loss
+    )
+    aux = MPOLossAux(
+        mean_loss,
+        std_loss,
+        kl_mean,
+        kl_std,
+        temperature[0],
+        penalty_temperature[0],
+        alpha_mean,
+        alpha_std,
+    )
     return loss, aux
 
 
-def expected_sarsa_target(reward: jnp.ndarray, discount: jnp.ndarray,
-                          next_q: jnp.ndarray) -> jnp.ndarray:
+def expected_sarsa_target(
+    reward: jnp.ndarray, discount: jnp.ndarray, next_q: jnp.ndarray
+) -> jnp.ndarray:
     """Expected-SARSA target r + discount * mean_N Q_target(s', a'_n), a'_n ~ pi_target(.|s').
 
     reward (B,) n-step discounted reward sum, discount (B,) gamma^k (0 at termination),

@@ -8,6 +8,7 @@ biases uniform in +-1/sqrt(fan_in).
 Observations are normalised inside apply as (obs - obs_mean) / obs_std; the same statistics
 serve online and target networks, as Tonic's model shares one normaliser.
 """
+
 from typing import Dict, Sequence, Tuple
 
 import jax
@@ -59,8 +60,9 @@ def init_actor(key, obs_dim: int, act_dim: int, hidden_sizes: Sequence[int]) -> 
     return params
 
 
-def actor_apply(params: Params, obs_mean, obs_std, obs, std_min: float = 1e-4,
-                std_max: float = 1.0) -> Tuple[jnp.ndarray, jnp.ndarray]:
+def actor_apply(
+    params: Params, obs_mean, obs_std, obs, std_min: float = 1e-4, std_max: float = 1.0
+) -> Tuple[jnp.ndarray, jnp.ndarray]:
     """Gaussian policy (Tonic GaussianPolicyHead) at obs (..., obs_dim).
 
     Returns (mean, std), each (..., act_dim): mean = tanh(linear), std = clip(softplus(linear),

@@ -4,6 +4,7 @@
 `update()`, which Tonic calls once after every update round. Before the first update the
 statistics are mean 0, std 1 (identity normalisation).
 """
+
 import numpy as np
 
 
@@ -60,17 +61,23 @@ class MeanStd:
     def state_dict(self) -> dict:
         """Plain numpy/python values, enough to resume exactly (pending records included)."""
         return {
-            "count": np.int64(self.count), "mean_acc": self._mean.copy(),
-            "mean_sq_acc": self._mean_sq.copy(), "new_count": np.int64(self.new_count),
-            "new_sum": self.new_sum.copy(), "new_sum_sq": self.new_sum_sq.copy(),
-            "mean": self.mean.copy(), "std": self.std.copy(),
+            "count": np.int64(self.count),
+            "mean_acc": self._mean.copy(),
+            "mean_sq_acc": self._mean_sq.copy(),
+            "new_count": np.int64(self.new_count),
+            "new_sum": self.new_sum.copy(),
+            "new_sum_sq": self.new_sum_sq.copy(),
+            "mean": self.mean.copy(),
+            "std": self.std.copy(),
             "std_floor": np.float64(self.std_floor),
         }
 
     def load_state_dict(self, state: dict):
         mean = np.asarray(state["mean"], np.float32)
         if mean.shape != self.shape:
-            raise ValueError(f"normaliser shape mismatch: checkpoint {mean.shape}, expected {self.shape}")
+            raise ValueError(
+                f"normaliser shape mismatch: checkpoint {mean.shape}, expected {self.shape}"
+            )
         self.count = int(state["count"])
         self._mean = np.asarray(state["mean_acc"], np.float64).copy()
         self._mean_sq = np.asarray(state["mean_sq_acc"], np.float64).copy()
