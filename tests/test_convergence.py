@@ -1,0 +1,119 @@
+"""The convergence criterion, stopping after convergence, and extending a finished run."""
+
+import csv
+import json
+import os
+
+import pytest
+
+from agents import train as train_lib
+from agents.config import TrainConfig
+
+ENV = "baseline_pos_id2"
+
+
+def _row(step, eval_success, target_success):
+    return dict(step=str(step), eval_success=str(eval_success), target_success=str(target_success))
+
+
+def _rows(workdir):
+    with open(os.path.join(workdir, "log.csv"), newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def test_convergence_needs_both_successes_at_consecutive_evaluations():
+    rows = [
+        _row(100, 0.95, 0.2),  # random targets met, the evaluation target not
+        _row(200, 1.0, 1.0),
+        _row(300, 0.9, 1.0),  # breaks the streak
+        _row(400, 0.95, 0.95),
+        _row(500, 1.0, 1.0),  # second in a row: converged here
+        _row(600, 1.0, 1.0),
+    ]
+    assert train_lib.convergence(rows)["step"] == "500"
+    assert train_lib.convergence(rows, consecutive=1)["step"] == "200"
+    assert train_lib.convergence(rows, consecutive=3)["step"] == "600"
+    assert train_lib.convergence(rows, success=1.0)["step"] == "600"
+    assert train_lib.convergence(rows[:4]) is None
+
+
+def test_convergence_treats_missing_values_as_not_met():
+    rows = [
+        _row(100, 1.0, 1.0),
+        dict(step="200", eval_success="1.0", target_success=""),
+        _row(300, 1.0, 1.0),
+    ]
+    assert train_lib.convergence(rows) is None
+    assert train_lib.convergence([_row(1, 1.0, 1.0), _row(2, 1.0, 1.0)])["step"] == "2"
+
+
+def test_config_rejects_bad_convergence_settings():
+    for bad in (
+        dict(converge_success=0.0),
+        dict(converge_success=1.5),
+        dict(converge_consecutive=0),
+        dict(stop_after_converged=-1),
+    ):
+        with pytest.raises(ValueError, match=next(iter(bad))):
+            TrainConfig(**bad)
+
+
+def test_training_finished_by_budget_or_early_stop():
+    config = TrainConfig(total_steps=1000)
+    assert not train_lib.training_finished(None, config)
+    assert not train_lib.training_finished(dict(steps=500), config)
+    assert train_lib.training_finished(dict(steps=1000), config)
+    assert train_lib.training_finished(dict(steps=500, stopped_early=True), config)
+
+
+def test_run_logs_convergence_columns_and_summary(tmp_path):
+    workdir = str(tmp_path / "run")
+    summary = train_lib.train(workdir, env=ENV, preset="tiny", progress=False)
+    rows = _rows(workdir)
+    for row in rows:
+        assert 0.0 <= float(row["target_success"]) <= 1.0
+        assert row["converged"] in ("0", "1")
+        assert float(row["cpu_s"]) > 0
+    # The tiny preset does not learn: the run records that it did not converge.
+    assert summary["converged"] is False and summary["converged_step"] is None
+    assert summary["final_target_success"] == float(rows[-1]["target_success"])
+
+
+def test_stop_after_convergence_ends_the_run_early(tmp_path, monkeypatch):
+    # The tiny preset never converges, so the criterion is replaced by one that the first
+    # evaluation meets: what is tested is the stopping mechanism, not the criterion.
+    monkeypatch.setattr(
+        train_lib, "convergence", lambda rows, success, consecutive: rows[0] if rows else None
+    )
+    workdir = str(tmp_path / "run")
+    overrides = ["total_steps=3000", "stop_after_converged=500"]
+    summary = train_lib.train(workdir, env=ENV, preset="tiny", progress=False, overrides=overrides)
+    assert summary["stopped_early"] is True and summary["converged_step"] == 500
+    # Converged at the first evaluation (step 500): stops 500 steps later, well before 3000.
+    assert summary["steps"] == 1000
+    assert train_lib.training_finished(summary, train_lib.resolve_run(workdir)[4])
+
+
+def test_extending_a_finished_run_continues_steps_and_log(tmp_path):
+    workdir = str(tmp_path / "run")
+    first = train_lib.train(workdir, env=ENV, preset="tiny", progress=False)
+    assert first["steps"] == 1000
+    extended = train_lib.train(workdir, overrides=["total_steps=2000"], progress=False)
+    assert extended["steps"] == 2000 and extended["total_steps"] == 2000
+    assert extended["updates"] > first["updates"]
+    steps = [int(r["step"]) for r in _rows(workdir)]
+    assert steps == [500, 1000, 1500, 2000]  # continued, no duplicate rows
+    with open(os.path.join(workdir, "config.json")) as f:
+        saved = json.load(f)
+    assert saved["config"]["total_steps"] == 2000
+    # Resuming with --workdir alone now uses the extended budget and changes nothing.
+    assert train_lib.train(workdir, progress=False)["steps"] == 2000
+
+
+def test_extension_refuses_other_changes_and_shorter_budgets(tmp_path):
+    workdir = str(tmp_path / "run")
+    train_lib.train(workdir, env=ENV, preset="tiny", progress=False, overrides=["total_steps=500"])
+    for bad in (["num_envs=3"], ["total_steps=1000", "mpo.batch_size=16"], ["total_steps=200"]):
+        with pytest.raises(ValueError, match="already holds a run with different settings"):
+            train_lib.train(workdir, overrides=bad, progress=False)
+    assert [int(r["step"]) for r in _rows(workdir)] == [500]
