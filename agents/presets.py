@@ -1,5 +1,7 @@
-"""Named training budgets. `paper` is the paper's settings; `quick` learns the easiest cell
-(baseline_pos_id2) on a laptop; `tiny` is for tests and smoke runs (it does not learn)."""
+"""Named training budgets. `paper` is the paper's settings; `study` the budget the study runs
+(chosen by measurement: BUILD_NOTES.md); `tiny` is for tests and smoke runs (it does not learn).
+The former `quick` preset (10k DEP-only steps, 300k steps) is retired: it left every cell but
+the easiest unlearned."""
 
 import dataclasses
 
@@ -11,25 +13,10 @@ PRESETS = {
     # Tonic MPO defaults + the paper's four overrides; DEP-RL's reaching schedule. The paper does
     # not state the training length: 5e6 steps is our choice (BUILD_NOTES.md).
     "paper": TrainConfig(),
-    # 10 envs, 5 updates of 256 every 50 steps (0.1 updates/step), DEP alone for 10k steps
-    # (the calibration prototype's schedule), with 128-128 networks (2.7x the updates/s of
-    # 256-256 on this CPU) and 3-step returns (faster propagation of the -0.2/step time cost).
-    "quick": TrainConfig(
-        mpo=MPOConfig(
-            hidden_sizes=(128, 128),
-            n_step=3,
-            batch_iterations=5,
-            steps_before_batches=10_000,
-            replay_size=300_000,
-        ),
-        total_steps=300_000,
-        eval_every=20_000,
-        eval_episodes=20,
-        checkpoint_every=20_000,
-    ),
     # The study's budget (BUILD_NOTES.md, "Choosing the study preset"): the paper's DEP-only
-    # warm-up of 1e6 steps into a 1e6 replay, then quick's learner (128-128, n = 3, 0.1
-    # updates/step) until convergence or 4e6 steps.
+    # warm-up of 1e6 steps into a 1e6 replay, then 5 updates of 256 every 50 steps (0.1
+    # updates/step) with 128-128 networks (2.7x the updates/s of 256-256 on this CPU) and
+    # 3-step returns (faster propagation of the -0.2/step time cost), to 4e6 steps.
     "study": TrainConfig(
         mpo=MPOConfig(
             hidden_sizes=(128, 128),
@@ -65,7 +52,12 @@ PRESETS = {
 }
 
 
+RETIRED = {"quick": "it left every cell but baseline_pos_id2 unlearned; use 'study'"}
+
+
 def get_preset(name):
+    if name in RETIRED:
+        raise ValueError(f"preset {name!r} was retired: {RETIRED[name]}; valid: {sorted(PRESETS)}")
     if name not in PRESETS:
         raise ValueError(f"unknown preset {name!r}; valid: {sorted(PRESETS)}")
     return PRESETS[name]

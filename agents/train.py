@@ -1,6 +1,6 @@
 r"""Train one MPO+DEP agent on one arm_suite cell, resumably.
 
-  python -m agents.train --env baseline_pos_id2 --workdir runs/b2 --preset quick
+  python -m agents.train --env baseline_pos_id2 --workdir runs/b2 --preset study
   python -m agents.train --workdir runs/b2          # resume after a kill
   python -m agents.train --env hybrid_pos_vel_id4 --workdir runs/h4 --preset paper \
       --set mpo.batch_size=128 --set num_envs=20
@@ -12,8 +12,10 @@ analysis) and summary.json once training has finished.
 
 import csv
 import dataclasses
+import io
 import json
 import os
+import signal
 import sys
 import time
 
@@ -85,15 +87,43 @@ def training_finished(summary, config):
     return summary.get("steps", 0) >= config.total_steps or bool(summary.get("stopped_early"))
 
 
+# env_seed(seed, i) = seed * 10007 + offset + i must stay a uint32 for numpy's RandomState,
+# including the evaluation environments' seed + 7919 (agents.loop): 400,000 leaves room.
+SEED_RANGE = (0, 400_000)
+
+
+def check_seed(seed):
+    """`seed` as an int; ValueError stating the valid range otherwise."""
+    lo, hi = SEED_RANGE
+    if isinstance(seed, bool) or int(seed) != seed or not lo <= int(seed) <= hi:
+        raise ValueError(f"seed must be an integer in [{lo}, {hi}], got {seed!r}")
+    return int(seed)
+
+
 def resolve_run(workdir, env=None, seed=None, preset=None, overrides=()):
     """The run's (env, seed, preset, overrides, TrainConfig): new from the arguments, or read
-    from `workdir/config.json` when resuming (arguments must then agree with it)."""
+    from `workdir/config.json` when resuming (arguments must then agree with it).
+
+    Writes config.json for a new (or extended) run; `train` instead writes it only once the
+    run has been built (see `_resolve`).
+    """
+    run, pending = _resolve(workdir, env, seed, preset, overrides)
+    if pending is not None:
+        os.makedirs(workdir, exist_ok=True)
+        files.write_json_atomic(os.path.join(workdir, "config.json"), pending)
+    return run
+
+
+def _resolve(workdir, env=None, seed=None, preset=None, overrides=()):
+    """`resolve_run` without writing: -> (run tuple, the config.json content to write or None).
+    Every argument is validated here, so a bad flag fails before anything is written."""
     path = os.path.join(workdir, "config.json")
     if os.path.exists(path):
         try:
             with open(path) as f:
                 saved = json.load(f)
             config = TrainConfig.from_dict(saved["config"])
+            check_seed(saved["seed"])
         except (ValueError, KeyError, TypeError) as e:
             raise ckpt.CheckpointError(f"{path} is unreadable or from an incompatible version: {e}")
         given = dict(env=env, seed=seed, preset=preset)
@@ -111,28 +141,28 @@ def resolve_run(workdir, env=None, seed=None, preset=None, overrides=()):
                 f"with --set {EXTENDABLE[0]}=N (N larger than {config.total_steps}), or "
                 "use a new workdir"
             )
+        pending = None
         if extended is not None and extended != config:
             config = extended
             kept = [o for o in saved["overrides"] if o.split("=", 1)[0].strip() not in EXTENDABLE]
             saved["overrides"] = kept + [f"total_steps={config.total_steps}"]
             saved["config"] = config.to_dict()
-            files.write_json_atomic(path, saved)
-        return saved["env"], saved["seed"], saved["preset"], saved["overrides"], config
+            pending = saved
+        run = (saved["env"], saved["seed"], saved["preset"], saved["overrides"], config)
+        return run, pending
     if env is None:
         raise ValueError(
             f"{workdir} holds no run yet: give --env (one of arm_suite.ALL, e.g. "
             f"{arm_suite.ALL[0]!r})"
         )
     arm_suite.parse_name(env)
-    preset = preset or "quick"
+    preset = preset or "study"
     config = apply_overrides(get_preset(preset), list(overrides))
-    os.makedirs(workdir, exist_ok=True)
-    seed = 0 if seed is None else int(seed)
-    files.write_json_atomic(
-        path,
-        dict(env=env, seed=seed, preset=preset, overrides=list(overrides), config=config.to_dict()),
+    seed = check_seed(0 if seed is None else seed)
+    pending = dict(
+        env=env, seed=seed, preset=preset, overrides=list(overrides), config=config.to_dict()
     )
-    return env, seed, preset, list(overrides), config
+    return (env, seed, preset, list(overrides), config), pending
 
 
 def _extend(config, overrides):
@@ -149,27 +179,51 @@ def _extend(config, overrides):
     return changed
 
 
+def read_log(path):
+    """The rows of a log.csv (dicts), [] if it does not exist; ValueError naming the file if it
+    cannot be parsed. A last line without its newline (a kill mid-append) is dropped."""
+    if not os.path.exists(path):
+        return []
+    try:
+        with open(path, newline="") as f:
+            text = f.read()
+        if text and not text.endswith("\n"):
+            text = text[: text.rfind("\n") + 1]
+        rows = list(csv.DictReader(io.StringIO(text)))
+        for row in rows:
+            if None in row or None in row.values() or "step" not in row:
+                raise ValueError(f"row {row!r} does not match the header")
+            int(float(row["step"]))
+    except (OSError, UnicodeDecodeError, csv.Error, ValueError) as e:
+        raise ValueError(
+            f"{path} cannot be read as a training log ({e}); restore or delete it (the "
+            "checkpoints do not depend on it)"
+        ) from None
+    return rows
+
+
 class _CsvLog:
     """log.csv with one row per evaluation; rows past a restored checkpoint are dropped."""
 
     def __init__(self, path, resume_step):
         self.path = path
-        rows = []
-        if os.path.exists(path):
-            with open(path, newline="") as f:
-                rows = [r for r in csv.DictReader(f) if int(float(r["step"])) <= resume_step]
-        tmp = f"{path}.tmp"
-        with open(tmp, "w", newline="") as f:
+        rows = [r for r in read_log(path) if int(float(r["step"])) <= resume_step]
+        tmp = files.temp_path(path)
+        with open(tmp, "x", newline="") as f:
             writer = csv.DictWriter(f, LOG_COLUMNS)
             writer.writeheader()
             writer.writerows({k: r.get(k, "") for k in LOG_COLUMNS} for r in rows)
-        os.replace(tmp, path)
+            f.flush()
+            os.fsync(f.fileno())
+        files.replace_durably(tmp, path)
         self.rows = rows
 
     def write(self, row):
         row = {k: row.get(k, "") for k in LOG_COLUMNS}
         with open(self.path, "a", newline="") as f:
             csv.DictWriter(f, LOG_COLUMNS).writerow(row)
+            f.flush()
+            os.fsync(f.fileno())  # a row on disk before the checkpoint that follows it
         self.rows.append(row)
 
 
@@ -188,33 +242,137 @@ def _progress(total, initial, enabled):
     )
 
 
+class TrainingStopped(Exception):
+    """Training stopped on request (SIGTERM/SIGINT, see `install_stop_handlers`) after saving a
+    checkpoint of the step it reached; the same command resumes it."""
+
+    def __init__(self, message, signum):
+        super().__init__(message)
+        self.signum = signum
+
+
+# A stop request from a signal: honoured at the next lockstep iteration while a run is training
+# (`listening`), so a checkpoint is never cut short by the signal itself.
+_STOP = dict(signal=None, listening=False)
+
+
+def _on_stop_signal(signum, frame):
+    first = _STOP["signal"] is None
+    _STOP["signal"] = _STOP["signal"] or signum
+    if _STOP["listening"]:
+        if first:
+            print(
+                f"agents.train: signal {signum}: stopping after a checkpoint of the current step",
+                file=sys.stderr,
+            )
+        return  # repeated signals wait for the same checkpoint
+    if signum == signal.SIGINT:
+        raise KeyboardInterrupt
+    raise SystemExit(128 + signum)
+
+
+def install_stop_handlers():
+    """SIGTERM and SIGINT stop a training run cleanly: it saves a checkpoint of the step it
+    reached and raises TrainingStopped (outside training they end the process as usual). For
+    processes that run training in their main thread: the CLI and the study's job processes."""
+    _STOP["signal"] = None
+    for signum in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(signum, _on_stop_signal)
+
+
+def stop_requested():
+    """The signal number of a pending stop request, or None."""
+    return _STOP["signal"]
+
+
+def _warn(message):
+    print(f"agents.train: warning: {message}", file=sys.stderr)
+
+
+def _read_summary(path):
+    if not os.path.exists(path):
+        return None
+    try:
+        with open(path) as f:
+            summary = json.load(f)
+        if not isinstance(summary, dict):
+            raise ValueError("not a JSON object")
+    except (OSError, UnicodeDecodeError, ValueError) as e:
+        raise ckpt.CheckpointError(
+            f"{path} is unreadable ({e}); delete it to let the run finish again from its checkpoint"
+        ) from None
+    return summary
+
+
+def _expected_checkpoint(workdir, config, summary):
+    """Why this workdir must have a checkpoint (a reason string), or None if a fresh start
+    loses nothing (a run killed before its first checkpoint)."""
+    if summary is not None:
+        return "summary.json exists"
+    if os.path.exists(os.path.join(workdir, policy_lib.POLICY_FILE)):
+        return f"{policy_lib.POLICY_FILE} (written with every checkpoint) exists"
+    logged = [int(float(r["step"])) for r in read_log(os.path.join(workdir, "log.csv"))]
+    if logged and max(logged) >= config.checkpoint_every:
+        return f"log.csv reaches step {max(logged)}, past the first checkpoint"
+    return None
+
+
 def train(
     workdir, env=None, seed=None, preset=None, overrides=(), progress=True, on_iteration=None
 ):
     """Trains (or resumes) the run in `workdir` to its step budget; returns the summary dict.
 
+    Holds the workdir's lock (agents.files.WorkdirLock) throughout: a second process on the
+    same workdir fails at once with WorkdirBusy. Nothing is written before the arguments are
+    validated and the run is built.
+
     on_iteration: optional callable(trainer) after every lockstep iteration (tests use it to
     simulate a kill).
     """
-    env, seed, preset, overrides, config = resolve_run(workdir, env, seed, preset, overrides)
+    workdir = os.fspath(workdir)
+    _resolve(workdir, env, seed, preset, overrides)  # fail on bad arguments before any write
+    with files.WorkdirLock(workdir):
+        _STOP["listening"] = True
+        try:
+            return _train_locked(workdir, env, seed, preset, overrides, progress, on_iteration)
+        finally:
+            _STOP["listening"] = False
+
+
+def _train_locked(workdir, env, seed, preset, overrides, progress, on_iteration):
+    # Resolved again under the lock: the run may have been created or extended meanwhile.
+    run, pending = _resolve(workdir, env, seed, preset, overrides)
+    env, seed, preset, overrides, config = run
     summary_path = os.path.join(workdir, "summary.json")
-    if os.path.exists(summary_path):
-        with open(summary_path) as f:
-            summary = json.load(f)
-        if training_finished(summary, config):
-            return summary
-    trainer = Trainer(env, seed, config)
+    summary = _read_summary(summary_path)
+    if pending is None and training_finished(summary, config):
+        return summary
     ckpt_dir = os.path.join(workdir, "checkpoints")
-    latest = ckpt.latest(ckpt_dir)
+    # Safe under the lock: no live writer owns these.
+    for name in files.remove_temporaries(workdir) + ckpt.remove_temporaries(ckpt_dir):
+        _warn(f"removed {name}, left by a killed writer")
+    trainer = Trainer(env, seed, config)
+    restored = ckpt.restore(ckpt_dir, warn=_warn)
+    if restored is None:
+        reason = _expected_checkpoint(workdir, config, summary)
+        if reason is not None:
+            raise ckpt.CheckpointError(
+                f"{workdir} has no checkpoint but held one ({reason}): refusing to restart "
+                "from step 0 over its files. Restore checkpoints/, use a fresh --workdir, or "
+                "delete log.csv, policy.npz and summary.json to restart this run from step 0"
+            )
+    if pending is not None:  # the run is built: its configuration can be recorded
+        files.write_json_atomic(os.path.join(workdir, "config.json"), pending)
     wall_before = cpu_before = 0.0
-    if latest is not None:
-        arrays, meta = ckpt.load(latest)
+    if restored is not None:
+        latest, arrays, meta = restored
         if meta.get("env") != env or meta.get("seed") != seed:
             raise ckpt.CheckpointError(
                 f"checkpoint {latest} belongs to env {meta.get('env')!r} "
                 f"seed {meta.get('seed')!r}, not {env!r} seed {seed!r}"
             )
         trainer.load_state(arrays, meta)
+        del arrays
         wall_before = float(meta.get("wall_s", 0.0))
         cpu_before = float(meta.get("cpu_s", 0.0))
     log = _CsvLog(os.path.join(workdir, "log.csv"), trainer.steps)
@@ -290,7 +448,7 @@ def train(
         )
 
     last_row = {}
-    saved = [trainer.steps if latest is not None else None]  # the step of the newest checkpoint
+    saved = [trainer.steps if restored is not None else None]  # the step of the newest checkpoint
     try:
         stopped_early = stop_early()
         while trainer.steps < config.total_steps and not stopped_early:
@@ -305,6 +463,14 @@ def train(
                 save()
             if on_iteration is not None:
                 on_iteration(trainer)
+            if _STOP["signal"] is not None:
+                if saved[0] != trainer.steps:
+                    save()
+                raise TrainingStopped(
+                    f"stopped by signal {_STOP['signal']} at step {trainer.steps} (checkpoint "
+                    f"saved); resume with --workdir {workdir}",
+                    _STOP["signal"],
+                )
         if last_row.get("step") != trainer.steps and not (
             log.rows and int(float(log.rows[-1]["step"])) == trainer.steps
         ):
@@ -358,7 +524,7 @@ def _define_flags():
     flags.DEFINE_string("env", None, f"arm_suite environment, e.g. {arm_suite.ALL[0]}")
     flags.DEFINE_integer("seed", None, "random seed (default 0 for a new run)")
     flags.DEFINE_string("workdir", None, "run directory (config, logs, checkpoints)")
-    flags.DEFINE_enum("preset", None, sorted(PRESETS), "training budget (default quick)")
+    flags.DEFINE_enum("preset", None, sorted(PRESETS), "training budget (default study)")
     flags.DEFINE_multi_string(
         "set",
         [],
@@ -374,9 +540,19 @@ def main(argv=None):
     def body():
         if not FLAGS.workdir:
             raise app.UsageError("--workdir is required")
-        summary = train(
-            FLAGS.workdir, FLAGS.env, FLAGS.seed, FLAGS.preset, FLAGS.set, progress=FLAGS.progress
-        )
+        install_stop_handlers()
+        try:
+            summary = train(
+                FLAGS.workdir,
+                FLAGS.env,
+                FLAGS.seed,
+                FLAGS.preset,
+                FLAGS.set,
+                progress=FLAGS.progress,
+            )
+        except TrainingStopped as e:
+            print(f"agents.train: {e}", file=sys.stderr)
+            sys.exit(128 + e.signum)  # the shell's convention for "ended by this signal"
         print(
             json.dumps(
                 {
@@ -394,7 +570,9 @@ def main(argv=None):
             )
         )
 
-    cli.run(__name__, _define_flags, body, (ValueError, ckpt.CheckpointError), argv)
+    cli.run(
+        __name__, _define_flags, body, (ValueError, ckpt.CheckpointError, files.WorkdirBusy), argv
+    )
 
 
 if __name__ == "__main__":

@@ -1,10 +1,11 @@
-"""Learning benchmark: the `quick` preset on baseline_pos_id2, then 100 greedy episodes.
+"""Learning benchmark: one cell at a preset (default `study`, baseline_pos_id2), then 100
+greedy episodes.
 
-  python benchmarks/learning.py [--workdir /tmp/learning_quick] [--episodes 100] [--seed 0]
+  python benchmarks/learning.py [--workdir /tmp/learning_study] [--episodes 100] [--seed 0]
 
 Prints the wall-clock of training, the greedy success rate on 100 random training targets
 (policy mean, no DEP), and the learning curve from log.csv (eval success against wall time).
-Aim: >= 90 % success within 10 minutes on a 2-core machine.
+For a panel of cells and seeds with the convergence criterion use benchmarks/convergence.py.
 """
 
 import argparse
@@ -19,9 +20,9 @@ from agents.policy import load_policy
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--workdir", default="/tmp/learning_quick")
+    parser.add_argument("--workdir", default="/tmp/learning_study")
     parser.add_argument("--env", default="baseline_pos_id2")
-    parser.add_argument("--preset", default="quick")
+    parser.add_argument("--preset", default="study")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--set", action="append", default=[], help="config overrides")

@@ -1,0 +1,194 @@
+"""Convergence of a panel of cells x seeds at a preset, and the cost of the full study.
+
+  python benchmarks/convergence.py --preset study --study_dir study_runs/convergence
+  python benchmarks/convergence.py --summarize /work/exp/run_a /work/exp/run_b   # existing runs
+
+Trains (through `analysis.study`, local backend: one single-threaded job per core) and
+evaluates every panel job, then prints per cell and seed: whether and when (env steps, wall
+and CPU minutes) the run met the convergence criterion (`agents.train.convergence`), its final
+greedy success on the paper's evaluation target, and p_line / v_bell / u_triphasic beside the
+paper's values. Ends with the full study's cost extrapolated from the panel's per-job CPU time
+(48 cells x 3 seeds on 2 and on 16 cores): an extrapolation, stated as such.
+"""
+
+import argparse
+import csv
+import json
+import os
+
+import numpy as np
+
+import arm_suite
+from agents.train import convergence
+from analysis import paper
+
+PANEL = (
+    "baseline_pos_id2",
+    "baseline_pos_vel_id2",
+    "baseline_pos_vel_acc_id3",
+    "execution_noise_pos_vel_id4",
+    "optimality_principles_pos_vel_acc_id5",
+    "hybrid_pos_vel_acc_id5",
+)
+METRICS = ("p_line", "v_bell", "u_triphasic")
+
+
+def _read_json(path):
+    try:
+        with open(path) as f:
+            return json.load(f)
+    except (OSError, ValueError):
+        return None
+
+
+def _number(value):
+    """A metric value as a float (dict-valued readings give their 'value'), NaN if absent."""
+    if isinstance(value, dict):
+        value = value.get("value", value.get("score"))
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return float("nan")
+
+
+def job_row(workdir):
+    """One run directory's convergence and metrics as a dict (None where not measured)."""
+    config = _read_json(os.path.join(workdir, "config.json")) or {}
+    summary = _read_json(os.path.join(workdir, "summary.json")) or {}
+    metrics = _read_json(os.path.join(workdir, "evaluation", "metrics.json")) or {}
+    row = dict(
+        workdir=workdir,
+        cell=config.get("env", summary.get("env")),
+        seed=config.get("seed", summary.get("seed")),
+        finished=bool(summary),
+        steps=summary.get("steps"),
+        converged=summary.get("converged"),
+        converged_step=summary.get("converged_step"),
+        converged_wall_s=summary.get("converged_wall_s"),
+        converged_cpu_s=summary.get("converged_cpu_s"),
+        wall_s=summary.get("wall_s"),
+        cpu_s=summary.get("cpu_s"),
+        target_success=metrics.get("success_rate", summary.get("final_target_success")),
+    )
+    for name in METRICS:
+        row[name] = _number(metrics.get(name)) if metrics else float("nan")
+    if not summary:  # still running or killed: read progress from the log
+        log = os.path.join(workdir, "log.csv")
+        if os.path.exists(log):
+            with open(log, newline="") as f:
+                rows = list(csv.DictReader(f))
+            if rows:
+                done = convergence(rows)
+                last = rows[-1]
+                row.update(
+                    steps=int(float(last["step"])),
+                    wall_s=float(last["wall_s"]),
+                    cpu_s=float(last.get("cpu_s") or "nan"),
+                )
+                row["target_success"] = float(rows[-1].get("target_success") or "nan")
+                if done is not None:
+                    row.update(
+                        converged=True,
+                        converged_step=int(float(done["step"])),
+                        converged_wall_s=float(done["wall_s"]),
+                        converged_cpu_s=float(done.get("cpu_s") or "nan"),
+                    )
+    return row
+
+
+def _paper(name, cell):
+    parsed = arm_suite.parse_name(cell)
+    value = paper.paper_value(
+        name, parsed["requirement"], parsed["model"], parsed["index_of_difficulty"]
+    )
+    return "-" if value is None else f"{value:g}"
+
+
+def _fmt(value, spec=".2f"):
+    if value is None or (isinstance(value, float) and not np.isfinite(value)):
+        return "-"
+    return format(value, spec)
+
+
+def print_table(rows):
+    header = (
+        f"{'run':20s} {'cell':40s} {'seed':>4s} {'conv':>5s} {'steps':>9s} {'wall min':>8s} "
+        f"{'cpu min':>8s} {'target':>6s}  " + "  ".join(f"{m + ' (paper)':>16s}" for m in METRICS)
+    )
+    print(header)
+    for row in rows:
+        conv = "yes" if row["converged"] else ("no" if row["finished"] else "...")
+        at = row["converged_step"] if row["converged"] else row["steps"]
+        wall = row["converged_wall_s"] if row["converged"] else row["wall_s"]
+        cpu = row["converged_cpu_s"] if row["converged"] else row["cpu_s"]
+        metrics = "  ".join(f"{_fmt(row[m]):>7s} ({_paper(m, row['cell']):>6s})" for m in METRICS)
+        print(
+            f"{os.path.basename(row['workdir'].rstrip('/'))[:20]:20s} "
+            f"{row['cell']:40s} {row['seed']!s:>4s} {conv:>5s} {_fmt(at, 'd'):>9s} "
+            f"{_fmt(wall and wall / 60, '.1f'):>8s} {_fmt(cpu and cpu / 60, '.1f'):>8s} "
+            f"{_fmt(row['target_success']):>6s}  {metrics}"
+        )
+    print("steps / minutes: at convergence when conv = yes, else the steps and time run so far")
+
+
+def print_cost(rows):
+    """The full study's core-hours, extrapolated from the panel's CPU time per job."""
+    spent = [r["converged_cpu_s"] or r["cpu_s"] for r in rows if r["converged"]]
+    if not spent:
+        print("cost: no panel job converged, nothing to extrapolate from")
+        return
+    per_job_h = float(np.mean(spent)) / 3600
+    total = per_job_h * 48 * 3
+    print(
+        f"cost (EXTRAPOLATED from {len(spent)} converged panel job(s), mean {per_job_h:.2f} "
+        f"core-hours each): 48 cells x 3 seeds = {total:.0f} core-hours = "
+        f"{total / 2:.0f} h on a 2-core laptop, {total / 16:.1f} h on a 16-core workstation "
+        "(one single-threaded job per core)"
+    )
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--preset", default="study")
+    parser.add_argument("--set", action="append", default=[], help="config override field=value")
+    parser.add_argument("--cells", default=",".join(PANEL))
+    parser.add_argument("--seeds", default="0")
+    parser.add_argument("--hardest", default="", help="cell to train with --hardest_seeds too")
+    parser.add_argument("--hardest_seeds", default="1,2")
+    parser.add_argument("--rollouts", type=int, default=200)
+    parser.add_argument("--study_dir", default="study_runs/convergence")
+    parser.add_argument("--concurrency", type=int, default=os.cpu_count())
+    parser.add_argument("--summarize", nargs="*", help="only summarize these run directories")
+    args = parser.parse_args()
+    if args.summarize:
+        rows = [job_row(w) for w in args.summarize]
+    else:
+        from analysis import study
+
+        seeds = [int(s) for s in args.seeds.split(",")]
+        jobs = [(args.cells.split(","), seeds)]
+        if args.hardest:
+            jobs.append(([args.hardest], [int(s) for s in args.hardest_seeds.split(",")]))
+        for cells, job_seeds in jobs:
+            study.run_study(
+                args.study_dir,
+                cells=cells,
+                seeds=job_seeds,
+                preset=args.preset,
+                overrides=args.set,
+                rollouts=args.rollouts,
+                video=False,
+                concurrency=args.concurrency,
+            )
+        rows = [
+            job_row(study.job_dir(args.study_dir, cell, seed))
+            for cells, job_seeds in jobs
+            for cell in cells
+            for seed in job_seeds
+        ]
+    print_table(rows)
+    print_cost(rows)
+
+
+if __name__ == "__main__":
+    main()
