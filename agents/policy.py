@@ -3,9 +3,11 @@
 
 import json
 import os
+import zipfile
 
 import numpy as np
 
+from agents import files
 from agents.mpo import acting
 
 POLICY_FILE = "policy.npz"
@@ -25,9 +27,17 @@ def save_policy(path, trainer):
         arrays[f"hidden_{i}_w"], arrays[f"hidden_{i}_b"] = w, b
     for head in ("mean", "std"):
         arrays[f"{head}_w"], arrays[f"{head}_b"] = actor[head]
-    tmp = f"{path}.tmp.npz"
-    np.savez(tmp, **arrays)
-    os.replace(tmp, path)
+    tmp = files.temp_path(path, suffix=files.TMP_SUFFIX + ".npz")
+    try:
+        with open(tmp, "xb") as f:
+            np.savez(f, **arrays)
+            f.flush()
+            os.fsync(f.fileno())
+        files.replace_durably(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+        raise
 
 
 class LoadedPolicy:
@@ -77,8 +87,23 @@ def load_policy(workdir):
             f"{workdir} holds no trained policy ({POLICY_FILE} and "
             "config.json are written by agents.train at each checkpoint)"
         )
-    with open(config_path) as f:
-        run = json.load(f)
-    with np.load(path) as data:
-        arrays = {k: data[k] for k in data.files}
-    return LoadedPolicy(arrays, run["env"], run["seed"], int(arrays["steps"]))
+    try:
+        with open(config_path) as f:
+            run = json.load(f)
+        env_name, seed = run["env"], run["seed"]
+    except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError) as e:
+        raise UnreadableRunFile(f"{config_path} is unreadable ({type(e).__name__}: {e})") from None
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {k: data[k] for k in data.files}
+        policy = LoadedPolicy(arrays, env_name, seed, int(arrays["steps"]))
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as e:
+        raise UnreadableRunFile(
+            f"{path} is truncated or corrupted ({type(e).__name__}: {e}); agents.train "
+            "rewrites it with every checkpoint"
+        ) from None
+    return policy
+
+
+class UnreadableRunFile(ValueError):
+    """A run file (policy.npz, config.json) exists but cannot be read."""

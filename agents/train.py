@@ -375,6 +375,9 @@ def _train_locked(workdir, env, seed, preset, overrides, progress, on_iteration)
         del arrays
         wall_before = float(meta.get("wall_s", 0.0))
         cpu_before = float(meta.get("cpu_s", 0.0))
+        # A kill between a checkpoint and its policy.npz, or a fall-back to an older
+        # checkpoint, leaves policy.npz from another step: make it the restored one's.
+        policy_lib.save_policy(os.path.join(workdir, policy_lib.POLICY_FILE), trainer)
     log = _CsvLog(os.path.join(workdir, "log.csv"), trainer.steps)
     start, start_steps = time.perf_counter(), trainer.steps
     cpu_start = time.process_time()
