@@ -1,10 +1,18 @@
 """TrainConfig: everything one training run reads, as data (flags only fill it in)."""
 
 import dataclasses
+import math
 import typing
 
 from agents.dep import DEPConfig
-from agents.mpo.config import MPOConfig
+from agents.mpo.config import MPOConfig, _is_int, _is_number
+
+# Environment seeds are seed * 10007 + index (agents.loop.env_seed): more envs would collide
+# with the evaluation environments' seeds.
+MAX_NUM_ENVS = 1000
+MAX_STEPS = 10**12  # env steps; years of training at any speed this code reaches
+MAX_TIME_LIMIT = 3600.0  # s per episode; the paper's is 3 s
+TARGET_DISTRIBUTIONS = ("box", "joint")  # arm_suite.reach's training-target distributions
 
 
 @dataclasses.dataclass(frozen=True)
@@ -33,39 +41,56 @@ class TrainConfig:
     stop_after_converged: int = 0
 
     def __post_init__(self):
-        for name in (
-            "num_envs",
-            "total_steps",
-            "eval_every",
-            "eval_episodes",
-            "checkpoint_every",
-            "keep_checkpoints",
+        # Every field is checked here, with its valid range in the message: a bad value fails
+        # before a run writes anything (agents.train), not hours later.
+        if not isinstance(self.mpo, MPOConfig) or not isinstance(self.dep, DEPConfig):
+            raise ValueError("TrainConfig.mpo and .dep must be MPOConfig and DEPConfig")
+        if not isinstance(self.use_dep, bool):
+            raise ValueError(f"TrainConfig.use_dep must be true or false, got {self.use_dep!r}")
+        for name, low, high in (
+            ("num_envs", 1, MAX_NUM_ENVS),
+            ("total_steps", 1, MAX_STEPS),
+            ("eval_every", 1, MAX_STEPS),
+            ("eval_episodes", 1, None),
+            ("checkpoint_every", 1, MAX_STEPS),
+            ("keep_checkpoints", 1, None),
+            ("converge_consecutive", 1, None),
+            ("stop_after_converged", 0, None),
         ):
             value = getattr(self, name)
-            if isinstance(value, bool) or int(value) != value or value <= 0:
-                raise ValueError(f"TrainConfig.{name} must be a positive integer, got {value!r}")
-        if not 0 < self.converge_success <= 1:
+            if not (_is_int(value) and value >= low and (high is None or value <= high)):
+                if name == "stop_after_converged":
+                    what = "an integer >= 0 (steps; 0 = off)"
+                elif name == "converge_consecutive":
+                    what = "an integer >= 1"
+                else:
+                    what = "a positive integer" + (f" <= {high}" if high else "")
+                raise ValueError(f"TrainConfig.{name} must be {what}, got {value!r}")
+            object.__setattr__(self, name, int(value))
+        if not (_is_number(self.converge_success) and 0 < self.converge_success <= 1):
             raise ValueError(
                 f"TrainConfig.converge_success must be in (0, 1], got {self.converge_success!r}"
             )
-        if (
-            int(self.converge_consecutive) != self.converge_consecutive
-            or self.converge_consecutive < 1
+        if not (
+            _is_number(self.time_limit)
+            and math.isfinite(self.time_limit)
+            and 0 < self.time_limit <= MAX_TIME_LIMIT
         ):
             raise ValueError(
-                f"TrainConfig.converge_consecutive must be an integer >= 1, got "
-                f"{self.converge_consecutive!r}"
+                f"TrainConfig.time_limit must be a number of seconds in (0, {MAX_TIME_LIMIT}], "
+                f"got {self.time_limit!r}"
             )
-        if (
-            int(self.stop_after_converged) != self.stop_after_converged
-            or self.stop_after_converged < 0
-        ):
+        if self.target_distribution not in TARGET_DISTRIBUTIONS:
             raise ValueError(
-                f"TrainConfig.stop_after_converged must be an integer >= 0 (steps; 0 = "
-                f"off), got {self.stop_after_converged!r}"
+                f"TrainConfig.target_distribution must be one of {TARGET_DISTRIBUTIONS}, "
+                f"got {self.target_distribution!r}"
             )
-        if not self.time_limit > 0:
-            raise ValueError(f"TrainConfig.time_limit must be > 0 s, got {self.time_limit!r}")
+        rows = self.mpo.replay_size // self.num_envs
+        if rows < self.mpo.n_step:
+            raise ValueError(
+                f"mpo.replay_size // num_envs = {rows} must be >= mpo.n_step = "
+                f"{self.mpo.n_step} (the replay keeps replay_size / num_envs steps per env)"
+            )
 
     def to_dict(self):
         return dataclasses.asdict(self)

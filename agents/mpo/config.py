@@ -5,7 +5,33 @@ section 3). Raw duals are stored before the softplus map: dual = softplus(raw) +
 """
 
 import dataclasses
+import math
+import numbers
 from typing import Tuple
+
+# An episode lasts at most a few hundred control steps; longer returns only cost memory.
+MAX_N_STEP = 10_000
+
+
+def _is_int(value):
+    """An integer, or a float holding one (1e6 read from a config file); never a bool."""
+    if isinstance(value, bool):
+        return False
+    if isinstance(value, numbers.Integral):
+        return True
+    return isinstance(value, float) and math.isfinite(value) and value.is_integer()
+
+
+def _is_number(value):
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
+
+
+def _is_sequence(value):
+    try:
+        iter(value)
+    except TypeError:
+        return False
+    return True
 
 
 @dataclasses.dataclass(frozen=True)
@@ -50,28 +76,34 @@ class MPOConfig:
     steps_between_batches: int = 50
 
     def __post_init__(self):
+        # Every field is checked here, with its valid range in the message, so a bad value
+        # fails when the run is configured, not later as NaN losses or a PhysicsError.
+        if isinstance(self.hidden_sizes, (str, bytes)) or not _is_sequence(self.hidden_sizes):
+            raise ValueError(
+                f"MPOConfig.hidden_sizes must be positive integers, got {self.hidden_sizes!r}"
+            )
+        if not self.hidden_sizes or not all(_is_int(h) and h > 0 for h in self.hidden_sizes):
+            raise ValueError(
+                f"MPOConfig.hidden_sizes must be non-empty positive ints, got {self.hidden_sizes}"
+            )
         # Tuples keep the dataclass hashable; accept a list for convenience.
         object.__setattr__(self, "hidden_sizes", tuple(int(h) for h in self.hidden_sizes))
-        if not self.hidden_sizes or any(h <= 0 for h in self.hidden_sizes):
-            raise ValueError(
-                f"hidden_sizes must be non-empty positive ints, got {self.hidden_sizes}"
-            )
-        for name in (
-            "num_samples",
-            "n_step",
-            "replay_size",
-            "batch_size",
-            "batch_iterations",
-            "steps_between_batches",
+        for name, low in (
+            ("num_samples", 1),
+            ("n_step", 1),
+            ("replay_size", 1),
+            ("batch_size", 1),
+            ("batch_iterations", 1),
+            ("steps_between_batches", 1),
+            ("steps_before_batches", 0),
         ):
             value = getattr(self, name)
-            if isinstance(value, bool) or int(value) != value or value <= 0:
-                raise ValueError(f"{name} must be a positive integer, got {value!r}")
+            high = MAX_N_STEP if name == "n_step" else None
+            if not (_is_int(value) and value >= low and (high is None or value <= high)):
+                kind = "a positive integer" if low == 1 else f"an integer >= {low}"
+                limit = f" <= {high}" if high is not None else ""
+                raise ValueError(f"MPOConfig.{name} must be {kind}{limit}, got {value!r}")
             object.__setattr__(self, name, int(value))  # 1e6 from a config file -> 1000000
-        sbb = self.steps_before_batches
-        if isinstance(sbb, bool) or int(sbb) != sbb or sbb < 0:
-            raise ValueError(f"steps_before_batches must be an integer >= 0, got {sbb!r}")
-        object.__setattr__(self, "steps_before_batches", int(sbb))
         for name in (
             "actor_lr",
             "critic_lr",
@@ -84,17 +116,35 @@ class MPOConfig:
             "std_max",
             "obs_std_floor",
         ):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
+            value = getattr(self, name)
+            if not (_is_number(value) and math.isfinite(value) and value > 0):
+                raise ValueError(f"MPOConfig.{name} must be a finite number > 0, got {value!r}")
+        for name in (
+            "init_log_temperature",
+            "init_log_alpha_mean",
+            "init_log_alpha_std",
+            "init_log_penalty_temperature",
+            "min_log_dual",
+        ):
+            value = getattr(self, name)
+            if not (_is_number(value) and math.isfinite(value)):
+                raise ValueError(f"MPOConfig.{name} must be a finite number, got {value!r}")
+        for name in ("per_dim_constraining", "action_penalization"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(
+                    f"MPOConfig.{name} must be true or false, got {getattr(self, name)!r}"
+                )
         if self.std_min > self.std_max:
-            raise ValueError(f"std_min ({self.std_min}) must be <= std_max ({self.std_max})")
-        if not 0 < self.target_tau <= 1:
-            raise ValueError(f"target_tau must be in (0, 1], got {self.target_tau!r}")
-        if not 0 <= self.discount <= 1:
-            raise ValueError(f"discount must be in [0, 1], got {self.discount!r}")
+            raise ValueError(
+                f"MPOConfig.std_min ({self.std_min}) must be <= std_max ({self.std_max})"
+            )
+        if not (_is_number(self.target_tau) and 0 < self.target_tau <= 1):
+            raise ValueError(f"MPOConfig.target_tau must be in (0, 1], got {self.target_tau!r}")
+        if not (_is_number(self.discount) and 0 <= self.discount <= 1):
+            raise ValueError(f"MPOConfig.discount must be in [0, 1], got {self.discount!r}")
         if self.batch_size > self.replay_size:
             raise ValueError(
-                f"batch_size ({self.batch_size}) exceeds replay_size ({self.replay_size})"
+                f"MPOConfig.batch_size ({self.batch_size}) exceeds replay_size ({self.replay_size})"
             )
 
     def replace(self, **kw) -> "MPOConfig":
