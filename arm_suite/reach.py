@@ -275,7 +275,15 @@ class ReachTask(composer.Task):
         mujoco.mj_step1(model, data)
 
     def before_step(self, physics, action, random_state):
-        self._command = np.asarray(action, dtype=float).clip(0.0, 1.0)
+        # Checked before any physics: a bad action must not advance the simulation.
+        command = np.asarray(action, dtype=float)
+        if command.shape != self._command.shape or not np.isfinite(command).all():
+            raise ValueError(
+                f"action must be a finite array of shape {self._command.shape} (one command "
+                f"in [0, 1] per muscle, {', '.join(arm_lib.MUSCLES)}), got "
+                f"{np.asarray(action)!r}"
+            )
+        self._command = command.clip(0.0, 1.0)
         executed = self._command
         if self.execution_noise:
             executed = noise_lib.apply_execution_noise(
