@@ -3,15 +3,17 @@
   import arm_suite
   env = arm_suite.load('hybrid_pos_vel_acc_id5', seed=0)
 
-Importing this package sets up no rendering and parses no flags.
+The arm is also a composer entity for other scenes and tasks (`arm_suite.arm.Arm`; README,
+"The arm in another composer task"). Importing this package sets up no rendering and parses no
+flags.
 """
 
 import re
 
-from dm_control import composer
 import numpy as np
 
-from arm_suite.arm import Arm, MUSCLES, JOINTS
+from arm_suite.arm import Arm, ArmObservables, MUSCLES, JOINTS
+from arm_suite.environment import Environment
 from arm_suite.reach import (
     EVALUATION_TARGET,
     INDEX_OF_DIFFICULTY,
@@ -26,6 +28,7 @@ from arm_suite.reach import (
     SIGNALS_SIZE,
     START_HAND,
     ReachTask,
+    default_arena,
     tolerance_for_index,
     unflatten_signals,
 )
@@ -59,7 +62,7 @@ _TASK_OVERRIDES = (
     "reward_weights",
     "observation_mode",
 )
-_ENV_OVERRIDES = ("time_limit",)
+_ENV_OVERRIDES = ("time_limit", "batch_substeps")
 
 
 def parse_name(environment_name):
@@ -84,7 +87,10 @@ def load(environment_name, seed=None, **overrides):
       seed: int or None, seeds targets and execution noise.
       **overrides: task settings (`ReachTask` arguments: position_tolerance (m, replaces the ID's),
         evaluation (bool), velocity/acceleration tolerance, target region, noise stds,
-        reward_weights) or `time_limit` (s).
+        reward_weights) or `time_limit` (s), or `batch_substeps` (default True: run each
+        control step's five 2 ms physics steps in one MuJoCo call whenever no hook or observable
+        can see the intermediate ones; `arm_suite.environment`. False: composer's own loop, the
+        same trajectory ~1.4x slower).
     """
     cell = parse_name(environment_name)
     unknown = set(overrides) - set(_TASK_OVERRIDES) - set(_ENV_OVERRIDES)
@@ -94,6 +100,7 @@ def load(environment_name, seed=None, **overrides):
             f"{sorted(_TASK_OVERRIDES + _ENV_OVERRIDES)}"
         )
     time_limit = overrides.pop("time_limit", DEFAULT_TIME_LIMIT)
+    batch_substeps = overrides.pop("batch_substeps", True)
     if not np.isfinite(time_limit) or time_limit <= 0:
         raise ValueError(f"time_limit must be a positive number of seconds, got {time_limit!r}")
     if "position_tolerance" in overrides:
@@ -106,12 +113,13 @@ def load(environment_name, seed=None, **overrides):
     )
     # Stop within the last control step: float time accumulates, and an exact comparison at
     # 3.0 s could add a 301st step.
-    return composer.Environment(
+    return Environment(
         task,
-        time_limit=time_limit - 0.5 * task.mujoco_timestep,
+        time_limit=time_limit - 0.5 * task.physics_timestep,
         random_state=seed,
         strip_singleton_obs_buffer_dim=True,
         recompile_mjcf_every_episode=False,
+        batch_substeps=batch_substeps,
     )
 
 

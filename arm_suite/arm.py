@@ -4,13 +4,19 @@ Geometry follows MuJoCo's public ``arm26.xml`` (see BUILD_NOTES.md, "Geometry"),
 paper's changes: the arm moves in a vertical (sagittal) plane under gravity, and the hand is the
 tip of the forearm.
 
-Model frame (metres): hinges rotate about +z; the arm lies in the x-y plane. Gravity points along
-+x, so +x is *down* and +y is *forward*. At shoulder 0 rad the upper arm hangs straight down; at
-elbow pi/2 the forearm points forward, putting the hand at (0.5, 0.5, 0).
+Base frame (metres), the frame of the arm's attachment point: hinges rotate about +z; the arm
+lies in the x-y plane. The paper's task reads +x as *down* and +y as *forward*: gravity must
+point along the base frame's +x (`GRAVITY`). At shoulder 0 rad the upper arm lies along +x
+(hangs); at elbow pi/2 the forearm points along +y, putting the hand at (0.5, 0.5, 0).
+
+Like dm_control's own entities the arm sets no global option (timestep, gravity, contacts): the
+arena or task owns those. Its MJCF uses radians, so it attaches to any composer arena.
 """
 
 from dm_control import composer
 from dm_control import mjcf
+from dm_control.composer.observation import observable
+import mujoco
 import numpy as np
 
 MUSCLES = ("SF", "SE", "EF", "EE", "BF", "BE")
@@ -18,8 +24,14 @@ JOINTS = ("shoulder", "elbow")
 UPPER_ARM_LENGTH = 0.5  # m
 FOREARM_LENGTH = 0.5  # m
 JOINT_RANGE_DEG = (0.0, 120.0)
-GRAVITY = (9.81, 0.0, 0.0)  # m/s^2, along +x = down
-PHYSICS_TIMESTEP = 0.002  # s
+JOINT_RANGE = tuple(float(a) for a in np.deg2rad(JOINT_RANGE_DEG))  # rad, as in the MJCF
+# Gravity in the arm's base frame (m/s^2, along +x = down) that the reach task expects; the
+# scene sets it (`reach.default_arena` does), never the entity.
+GRAVITY = (9.81, 0.0, 0.0)
+PHYSICS_TIMESTEP = 0.002  # s, the integration step the task sets
+# Attachment-frame orientation (w, x, y, z) that mounts the arm in a z-up world such as a floor
+# arena: base +x (down) along world -z, base +y (forward) along world +x, hinges along world -y.
+Z_UP_MOUNT_QUAT = (0.5, 0.5, 0.5, -0.5)
 
 # Side sites 45 degrees below the arm. MuJoCo 4 picks the wrapping side differently from 3.x;
 # with arm26's original x0 (0, -0.15, 0) / x1 (0.5, -0.15, 0) three tendon lengths jump by up to
@@ -28,7 +40,7 @@ SIDE_SITE_X0 = (0.106, -0.106, 0.0)
 SIDE_SITE_X1 = (0.606, -0.106, 0.0)
 
 # Actuator length ranges (m) of the six muscle tendons, as MuJoCo computes them at compile time
-# with the geometry above (`tests/test_arm.py` recomputes them and checks these values). Writing
+# with the geometry above (`tests/test_arm_suite.py` recomputes them and checks these values). Writing
 # them into the MJCF skips a ~66 ms simulation-based computation on every compile.
 MUSCLE_LENGTH_RANGES = {
     "SF": (0.10242545, 0.34038646),
@@ -61,35 +73,33 @@ _TENDON_PATHS = {
 
 
 def build_arm_mjcf(compute_length_ranges=False):
-    """Returns the arm's ``mjcf.RootElement``.
+    """Returns the arm's ``mjcf.RootElement`` (radians; no global options, lights or cameras).
 
     Args:
       compute_length_ranges: if True, leave the muscle length ranges for MuJoCo to compute at
         compile time (used by the test that checks `MUSCLE_LENGTH_RANGES`).
     """
     root = mjcf.RootElement(model="arm26")
-    root.compiler.angle = "degree"
-    root.option.timestep = PHYSICS_TIMESTEP
-    root.option.gravity = GRAVITY
-    # The arm touches nothing; skipping collision detection makes stepping ~1.3x faster.
-    root.option.flag.contact = "disable"
-    root.visual.map.znear = 0.01
-    root.visual.quality.shadowsize = 0
+    # Explicit, since MJCF's own default is degrees; composer arenas use radians too.
+    root.compiler.angle = "radian"
 
     root.default.joint.type = "hinge"
     root.default.joint.axis = (0, 0, 1)
     root.default.joint.limited = True
-    root.default.joint.range = JOINT_RANGE_DEG
+    root.default.joint.range = JOINT_RANGE
     root.default.joint.damping = 0.1
+    # The arm touches nothing, in any scene: its geoms are visual and wrapping surfaces only.
+    root.default.geom.contype = 0
+    root.default.geom.conaffinity = 0
     # MuJoCo 4 muscles set no control range themselves: without it the action spec is +-1e10 and
     # negative commands silently do nothing.
     root.default.muscle.ctrllimited = True
     root.default.muscle.ctrlrange = (0, 1)
 
     wb = root.worldbody
-    wb.add("light", pos=(0.3, 0.3, 3.0), dir=(0, 0, -1), directional=True)
-    # Side view: image right = +y (forward), image up = -x (up).
-    wb.add("camera", name="side", pos=(0.15, 0.35, 2.6), xyaxes=(0, 1, 0, -1, 0, 0), fovy=45)
+    # The base frame as a site: it survives the compiler fusing a static attachment frame into
+    # the world, which an attachment frame body does not.
+    wb.add("site", name="base", size=[0.005], group=composer.SENSOR_SITES_GROUP)
     sites = {"s0": wb.add("site", name="s0", pos=(-0.15, 0, 0), size=[0.02])}
     sites["x0"] = wb.add(
         "site", name="x0", pos=SIDE_SITE_X0, size=[0.02], rgba=(0, 0.7, 0, 1), group=1
@@ -164,15 +174,88 @@ def build_arm_mjcf(compute_length_ranges=False):
     return root
 
 
-class Arm(composer.Entity):
-    """The arm26 musculoskeletal arm as a composer entity that owns its MJCF."""
+class ArmObservables(composer.Observables):
+    """The arm's own sensors (disabled until a task enables them, as composer entities do).
 
-    def _build(self, compute_length_ranges=False):
+    Units: rad, rad/s; muscle activations in [0, 1]; muscle tension in N (positive when
+    pulling); muscle-tendon lengths in m and their velocities in m/s; hand position (m) and
+    velocity (m/s) in the arm's base frame.
+    """
+
+    @composer.observable
+    def joint_positions(self):
+        return observable.MJCFFeature("qpos", self._entity.joints)
+
+    @composer.observable
+    def joint_velocities(self):
+        return observable.MJCFFeature("qvel", self._entity.joints)
+
+    @composer.observable
+    def muscle_activations(self):
+        return observable.MJCFFeature("act", self._entity.actuators)
+
+    @composer.observable
+    def muscle_forces(self):
+        # MuJoCo muscles report pulling as negative actuator force.
+        actuators = self._entity.actuators
+        return observable.Generic(lambda physics: -physics.bind(actuators).force)
+
+    @composer.observable
+    def muscle_lengths(self):
+        return observable.MJCFFeature("length", self._entity.actuators)
+
+    @composer.observable
+    def muscle_velocities(self):
+        return observable.MJCFFeature("velocity", self._entity.actuators)
+
+    @composer.observable
+    def hand_position(self):
+        return observable.Generic(self._entity.hand_position)
+
+    @composer.observable
+    def hand_velocity(self):
+        return observable.Generic(self._entity.hand_velocity)
+
+    @property
+    def proprioception(self):
+        """Joint and muscle states."""
+        return [
+            self.joint_positions,
+            self.joint_velocities,
+            self.muscle_activations,
+            self.muscle_forces,
+            self.muscle_lengths,
+            self.muscle_velocities,
+        ]
+
+    @property
+    def kinematic_sensors(self):
+        """Hand position and velocity in the base frame."""
+        return [self.hand_position, self.hand_velocity]
+
+
+class Arm(composer.Entity):
+    """The arm26 musculoskeletal arm as a composer entity that owns its MJCF.
+
+    Attach it to any arena (``arena.attach(Arm())``, optionally into a rotated frame so that
+    gravity points along the base frame's +x); `reach.ReachTask` and
+    `examples/hold_posture.py` are tasks built on it.
+    """
+
+    def _build(self, name="arm26", compute_length_ranges=False):
         self._mjcf_root = build_arm_mjcf(compute_length_ranges)
+        if name:
+            self._mjcf_root.model = name
         self._hand = self._mjcf_root.find("site", "hand")
+        self._base = self._mjcf_root.find("site", "base")
         self._joints = tuple(self._mjcf_root.find("joint", j) for j in JOINTS)
         self._actuators = tuple(self._mjcf_root.find("actuator", m) for m in MUSCLES)
         self._tendons = tuple(self._mjcf_root.find("tendon", m) for m in MUSCLES)
+        self._sites = tuple(self._mjcf_root.find_all("site"))
+        self._bodies = tuple(self._mjcf_root.find_all("body"))
+
+    def _build_observables(self):
+        return ArmObservables(self)
 
     @property
     def mjcf_model(self):
@@ -184,12 +267,60 @@ class Arm(composer.Entity):
         return self._hand
 
     @property
+    def base_site(self):
+        """A site at the origin of the base frame (moves with whatever the arm is mounted on)."""
+        return self._base
+
+    @property
     def joints(self):
+        """The hinges (shoulder, elbow), in `JOINTS` order."""
         return self._joints
 
     @property
     def actuators(self):
+        """The six muscles, in `MUSCLES` order (controls in [0, 1])."""
         return self._actuators
+
+    @property
+    def tendons(self):
+        """The six spatial tendons the muscles pull on, in `MUSCLES` order."""
+        return self._tendons
+
+    @property
+    def sites(self):
+        """Every site of the arm: base, tendon via points s0..s8, side sites x0, x1, hand."""
+        return self._sites
+
+    @property
+    def bodies(self):
+        """The upper arm and the forearm."""
+        return self._bodies
+
+    def base_pose(self, physics):
+        """World position (3,) in m and rotation matrix (3, 3) of the arm's base frame."""
+        base = physics.bind(self._base)
+        return np.array(base.xpos), np.array(base.xmat).reshape(3, 3)
+
+    def hand_position(self, physics):
+        """Hand position (3,) in m in the base frame."""
+        position, rotation = self.base_pose(physics)
+        return (physics.bind(self._hand).xpos - position) @ rotation
+
+    def hand_velocity(self, physics):
+        """Hand linear velocity (3,) in m/s in the base frame (from the site Jacobian)."""
+        jacp = np.zeros((3, physics.model.nv))
+        mujoco.mj_jacSite(
+            physics.model.ptr, physics.data.ptr, jacp, None, physics.bind(self._hand).element_id
+        )
+        _, rotation = self.base_pose(physics)
+        return (jacp @ physics.data.qvel) @ rotation
+
+    def set_joint_state(self, physics, positions, velocities=(0.0, 0.0)):
+        """Sets the hinge angles (rad) and velocities (rad/s); zeroes muscle activations."""
+        joints = physics.bind(self._joints)
+        joints.qpos = positions
+        joints.qvel = velocities
+        physics.bind(self._actuators).act = 0.0
 
 
 def hand_position_fk(shoulder, elbow):
@@ -221,7 +352,7 @@ def inverse_kinematics(x, y):
 
 def within_joint_limits(shoulder, elbow):
     """True where both angles (rad) lie in the joint range."""
-    lo, hi = np.deg2rad(JOINT_RANGE_DEG)
+    lo, hi = JOINT_RANGE
     s, e = np.asarray(shoulder), np.asarray(elbow)
     with np.errstate(invalid="ignore"):
         return (s >= lo) & (s <= hi) & (e >= lo) & (e <= hi)

@@ -1,7 +1,9 @@
 """ReachTask: point the arm26 hand at a target, under one of the paper's task requirements.
 
-Model frame: +x down, +y forward (see `arm.py`). Every physical signal is computed once per
-control step in `_update_signals` and shared by the observables, the reward and termination.
+Positions and velocities are in the arm's base frame: +x down, +y forward (see `arm.py`). Every
+physical signal is computed once per control step in `_update_signals` and shared by the
+observables, the reward and termination. The task touches only the arm's own elements (through
+index arrays bound once per compiled physics), so the arm may share its scene with other bodies.
 """
 
 import collections
@@ -94,6 +96,43 @@ def tolerance_for_index(index_of_difficulty, distance=EVALUATION_DISTANCE):
     return distance / (2.0 * (2.0**index_of_difficulty - 1.0))
 
 
+def default_arena():
+    """The scene `ReachTask` builds when given none: a bare `composer.Arena` with gravity along
+    +x (the arm's down), no contacts, plain implicit-free settings, a light and the `side` camera.
+
+    Every global setting here reproduces the arm26 model the study was trained on, where the arm
+    was the whole model; none of it belongs to the arm entity itself.
+    """
+    arena = composer.Arena(name="arm26_arena")
+    # The arm's static attachment frame is fused into the world, so the compiled model has the
+    # study's body tree (a frame body changes MuJoCo's COM reference point: ~1e-17 differences
+    # per step). Mount the arm in an arena of your own to move it (`Entity.set_pose`).
+    arena.mjcf_model.compiler.fusestatic = True
+    option = arena.mjcf_model.option
+    option.timestep = PHYSICS_TIMESTEP
+    option.gravity = arm_lib.GRAVITY
+    # Nothing in this scene can touch; skipping collision detection makes stepping ~1.3x faster.
+    option.flag.contact = "disable"
+    # composer.Arena's contact settings (elliptic cones, 5 no-slip iterations) are reset to
+    # MuJoCo's defaults, which the study's trajectories were computed with.
+    option.cone = "pyramidal"
+    option.noslip_iterations = 0
+    arena.mjcf_model.visual.quality.shadowsize = 0
+    wb = arena.mjcf_model.worldbody
+    wb.add("light", pos=(0.3, 0.3, 3.0), dir=(0, 0, -1), directional=True)
+    # Side view: image right = +y (forward), image up = -x (up).
+    wb.add("camera", name="side", pos=(0.15, 0.35, 2.6), xyaxes=(0, 1, 0, -1, 0, 0), fovy=45)
+    return arena
+
+
+def _index(ids):
+    """A slice for contiguous ids (a view, ~3x cheaper to read than fancy indexing), else ids."""
+    ids = np.atleast_1d(np.asarray(ids, int))
+    if len(ids) and np.array_equal(ids, np.arange(ids[0], ids[0] + len(ids))):
+        return slice(int(ids[0]), int(ids[0]) + len(ids))
+    return ids
+
+
 def _check_choice(name, value, valid):
     if value not in valid:
         raise ValueError(f"{name} must be one of {valid}, got {value!r}")
@@ -119,6 +158,8 @@ class ReachTask(composer.Task):
         noise_constant_std=noise_lib.CONSTANT_STD,
         reward_weights=(rewards.C1, rewards.C2, rewards.C3, rewards.C4, rewards.C5),
         observation_mode="dict",
+        arm=None,
+        arena=None,
     ):
         """Args (units m, s):
         requirement: 'pos', 'pos_vel' or 'pos_vel_acc'.
@@ -132,6 +173,11 @@ class ReachTask(composer.Task):
           enables a single 'signals' vector (`SIGNAL_SIZES` order; `unflatten_signals` splits
           it), which is what training uses: composer's per-observable bookkeeping costs more
           than the physics.
+        arm: the `arm.Arm` entity to drive (default: a new one). If it is not attached yet it
+          is attached to `arena` at the origin; attach it yourself first to mount it elsewhere
+          (gravity must point along its base frame's +x for the paper's task).
+        arena: the scene, a composer entity (default: `default_arena()`). The task sets its
+          timesteps (physics 2 ms, control 10 ms) and no other global option.
         """
         _check_choice("requirement", requirement, rewards.REQUIREMENTS)
         _check_choice("model", model, MODELS)
@@ -172,8 +218,12 @@ class ReachTask(composer.Task):
         joint_lo, joint_hi = np.deg2rad(arm_lib.JOINT_RANGE_DEG)
         self._target_joint = distributions.Uniform(joint_lo, joint_hi)
 
-        self._arm = arm_lib.Arm()
-        self._target_site = self._arm.mjcf_model.worldbody.add(
+        self._arm = arm_lib.Arm() if arm is None else arm
+        self._arena = default_arena() if arena is None else arena
+        if self._arm.parent is None:
+            self._arena.attach(self._arm)
+        # A marker in the scene (the arm's own model stays untouched), placed in world coordinates.
+        self._target_site = self._arena.mjcf_model.worldbody.add(
             "site",
             name="target",
             type="sphere",
@@ -182,14 +232,12 @@ class ReachTask(composer.Task):
             group=0,
         )
         self.set_timesteps(control_timestep=CONTROL_TIMESTEP, physics_timestep=PHYSICS_TIMESTEP)
-        self._mujoco_timestep = PHYSICS_TIMESTEP
-        self._steps_per_control = int(round(CONTROL_TIMESTEP / PHYSICS_TIMESTEP))
         self._goal = np.array(EVALUATION_TARGET)
         self._command = np.zeros(len(arm_lib.MUSCLES))
         self._signals = None  # the flat signal vector of the latest control step
         self._velocity = self._acceleration = np.zeros(5)  # hand (3) and joint (2), for differences
-        self._jac = np.zeros((3, 2))
-        self._hand_id = None
+        self._dt = CONTROL_TIMESTEP
+        self._ids = None  # index arrays into MjData, bound once per compiled physics
         self._observables = collections.OrderedDict()
         for name, sl in SIGNAL_SLICES.items():
             self._observables[name] = observable.Generic(
@@ -201,6 +249,11 @@ class ReachTask(composer.Task):
 
     @property
     def root_entity(self):
+        return self._arena
+
+    @property
+    def arm(self):
+        """The `arm.Arm` entity the task drives."""
         return self._arm
 
     @property
@@ -209,7 +262,7 @@ class ReachTask(composer.Task):
 
     @property
     def goal(self):
-        """(3,) target position in m (model frame)."""
+        """(3,) target position in m (the arm's base frame)."""
         return self._goal.copy()
 
     def sample_target(self, random_state):
@@ -235,44 +288,62 @@ class ReachTask(composer.Task):
                 return np.array([x, y, 0.0])
         raise ValueError("no reachable target in target_box/target_radius; widen the region")
 
-    def initialize_episode_mjcf(self, random_state):
-        self._hand_id = None  # a recompiled model may number sites differently
+    def after_compile(self, physics, random_state):
+        # Binding costs ~10-50 us per call, the whole signal update ~40 us: bind once per
+        # compiled physics and keep plain indices into MjData.
+        arm = self._arm
+        joints, actuators = physics.bind(arm.joints), physics.bind(arm.actuators)
+        self._ids = dict(
+            qpos=_index(joints.qposadr),
+            dof=_index(joints.dofadr),
+            actuator=_index(actuators.element_id),
+            act=_index(actuators.actadr),
+            hand=int(physics.bind(arm.hand).element_id),
+            base=int(physics.bind(arm.base_site).element_id),
+        )
+        self._jac = np.zeros((3, physics.model.nv))
+        # Timesteps take effect at compile time, for composer's substep count as for these
+        # finite differences (accelerations, jerks over one control step).
+        self._dt = float(self.control_timestep)
+        physics.forward()
+        self._read_base(physics)
+
+    def _read_base(self, physics):
+        """Caches the base frame; a base welded to the world at the origin needs no transform."""
+        data, base = physics.data.ptr, self._ids["base"]
+        self._base_pos = data.site_xpos[base].copy()
+        self._base_rot = data.site_xmat[base].reshape(3, 3).copy()
+        model = physics.model.ptr
+        self._base_moves = model.body_weldid[model.site_bodyid[base]] != 0
+        self._base_is_world = (
+            not self._base_moves
+            and not self._base_pos.any()
+            and np.array_equal(self._base_rot, np.eye(3))
+        )
+
+    @property
+    def mujoco_timestep(self):
+        """The integration step (s): the same as `physics_timestep` (kept for older callers)."""
+        return self.physics_timestep
 
     def initialize_episode(self, physics, random_state):
         self._goal = (
             np.array(EVALUATION_TARGET) if self.evaluation else self.sample_target(random_state)
         )
-        physics.bind(self._target_site).pos = self._goal
-        physics.data.qpos[:] = START_JOINTS
-        physics.data.qvel[:] = 0.0
-        physics.data.act[:] = 0.0
-        physics.data.ctrl[:] = 0.0
+        ids, data = self._ids, physics.data.ptr
+        data.qpos[ids["qpos"]] = START_JOINTS
+        data.qvel[ids["dof"]] = 0.0
+        data.act[ids["act"]] = 0.0
+        data.ctrl[ids["actuator"]] = 0.0
+        if self._base_moves:
+            physics.forward()
+            self._read_base(physics)
+        physics.bind(self._target_site).pos = (
+            self._goal if self._base_is_world else self._base_pos + self._base_rot @ self._goal
+        )
         physics.forward()
         self._command = np.zeros(len(arm_lib.MUSCLES))
         self._update_signals(physics, reset=True)
-
-    @property
-    def physics_timestep(self):
-        # Composer runs one Python substep (hooks, observation bookkeeping) per physics step, which
-        # costs ~5x a 2 ms MuJoCo step here. The task has no per-substep logic, so composer is shown
-        # one 10 ms block and `after_substep` advances the remaining MuJoCo steps in a single call.
-        # The physics itself still integrates at PHYSICS_TIMESTEP (the MJCF option).
-        return self.control_timestep
-
-    @property
-    def mujoco_timestep(self):
-        """The true integration step (s): `PHYSICS_TIMESTEP`."""
-        return self._mujoco_timestep
-
-    def after_substep(self, physics, random_state):
-        # Same sequence as dm_control's Physics.step(nstep) (finish this step, run the rest, then
-        # mj_step1 so positions and velocities are current), minus its per-call Python overhead;
-        # composer's own physics.step() around this call still checks for divergence.
-        data = physics.data.ptr
-        model = data.model
-        mujoco.mj_step2(model, data)
-        mujoco.mj_step(model, data, nstep=self._steps_per_control - 2)
-        mujoco.mj_step1(model, data)
 
     def before_step(self, physics, action, random_state):
         # Checked before any physics: a bad action must not advance the simulation.
@@ -289,7 +360,7 @@ class ReachTask(composer.Task):
             executed = noise_lib.apply_execution_noise(
                 self._command, random_state, *self._noise_std
             )
-        physics.data.ptr.ctrl[:] = executed
+        physics.data.ptr.ctrl[self._ids["actuator"]] = executed
 
     def after_step(self, physics, random_state):
         self._update_signals(physics)
@@ -302,14 +373,21 @@ class ReachTask(composer.Task):
         This runs every control step: it is written as few numpy calls (each costs ~1 us).
         """
         # The raw MjData: dm_control's wrapper adds ~1 us per attribute access.
-        data, dt = physics.data.ptr, CONTROL_TIMESTEP
-        if self._hand_id is None:  # binding is slow: resolve the site id once per physics
-            self._hand_id = physics.bind(self._arm.hand).element_id
-        # v_hand = J_site(q) qdot at the forearm tip.
-        mujoco.mj_jacSite(data.model, data, self._jac, None, self._hand_id)
+        data, dt, ids = physics.data.ptr, self._dt, self._ids
+        dof, actuator = ids["dof"], ids["actuator"]
+        # v_hand = J_site(q) qdot at the forearm tip. The Jacobian spans the whole model, but its
+        # columns of other bodies' dofs are exactly zero, so the product is exact.
+        mujoco.mj_jacSite(data.model, data, self._jac, None, ids["hand"])
         hand_velocity = self._jac @ data.qvel
+        hand_position = data.site_xpos[ids["hand"]]
+        if not self._base_is_world:
+            if self._base_moves:
+                self._read_base(physics)
+            hand_position = (hand_position - self._base_pos) @ self._base_rot
+            hand_velocity = hand_velocity @ self._base_rot
+        qvel = data.qvel[dof]
         # Hand (3) and joint (2) velocities side by side: one difference gives both derivatives.
-        velocity = np.concatenate([hand_velocity, data.qvel])
+        velocity = np.concatenate([hand_velocity, qvel])
         if reset:
             acceleration = jerk = np.zeros(5)
         else:
@@ -318,8 +396,7 @@ class ReachTask(composer.Task):
         hand_acc = acceleration[:3]
         previous_hand_acc = hand_acc if reset else self._acceleration[:3]
         self._velocity, self._acceleration = velocity, acceleration
-        torque = data.qfrc_actuator
-        hand_position = data.site_xpos[self._hand_id]
+        torque = data.qfrc_actuator[dof]
         success = (not reset) and rewards.is_success(
             hand_position,
             self._goal,
@@ -333,7 +410,7 @@ class ReachTask(composer.Task):
         c1, c2, c3, c4, c5 = self._weights
         effort = 0.0 if reset else rewards.effort_cost(self._command)
         jerk_term = rewards.jerk_cost(hand_acc, previous_hand_acc, dt)
-        work = rewards.work_cost(data.qvel, torque)
+        work = rewards.work_cost(qvel, torque)
         optimal = rewards.optimal_cost(effort, jerk_term, work, c3, c4, c5)
         sparse = rewards.sparse_reward(success)
         # Order of SIGNAL_SIZES; muscles pull with negative actuator force: report tension.
@@ -343,17 +420,17 @@ class ReachTask(composer.Task):
                 hand_velocity,
                 hand_acc,
                 jerk[:3],
-                data.qpos,
-                data.qvel,
+                data.qpos[ids["qpos"]],
+                qvel,
                 acceleration[3:],
                 jerk[3:],
-                data.act,
-                -data.actuator_force,
-                data.actuator_length,
-                data.actuator_velocity,
+                data.act[ids["act"]],
+                -data.actuator_force[actuator],
+                data.actuator_length[actuator],
+                data.actuator_velocity[actuator],
                 (work * rewards.WORK_NORMALISER,),
                 self._goal,
-                data.ctrl,
+                data.ctrl[actuator],
                 (sparse, effort, jerk_term, work, optimal, float(success)),
             ]
         )
