@@ -45,7 +45,7 @@ def test_circular_arc_matches_closed_form(alpha):
     ss_res = e_cos2 - 2 * math.cos(a) * math.sin(a) / a + math.cos(a) ** 2
     ss_tot = 1 - (math.sin(a) / a) ** 2
     expected = 1 - ss_res / ss_tot
-    got = M.straight_line_r2(path, path[0], path[-1])
+    got = M.straight_line_r2(path, path[0], path[-1], reading="line")
     assert got == pytest.approx(expected, abs=2e-4)
     # sanity: the maximum deviation is the sagitta
     d = np.abs(path[:, 1] - math.cos(a))
@@ -71,8 +71,71 @@ def test_p_line_frame_independent():
 def test_p_line_segment_option():
     s, g = np.zeros(2), np.array([1.0, 0.0])
     path = np.c_[np.linspace(0, 1.5, 16), np.zeros(16)]  # overshoots along the line
-    assert M.straight_line_r2(path, s, g) == pytest.approx(1.0)
+    assert M.straight_line_r2(path, s, g, reading="line") == pytest.approx(1.0)
+    assert M.straight_line_r2(path, s, g, segment=False) == pytest.approx(1.0)
     assert M.straight_line_r2(path, s, g, segment=True) < 1.0
+    assert M.straight_line_r2(path, s, g, reading="segment") < 1.0
+    with pytest.raises(ValueError, match="reading"):
+        M.straight_line_r2(path, s, g, reading="chord")
+    with pytest.raises(ValueError, match="target_radius"):
+        M.straight_line_r2(path, s, g, target_radius=-0.1)
+
+
+def _min_jerk(n):
+    tau = np.linspace(0.0, 1.0, n)
+    return 10 * tau**3 - 15 * tau**4 + 6 * tau**5
+
+
+def _reference_paths():
+    """Start (0, 0), target (1, 0), 100 samples with minimum-jerk timing."""
+    s = _min_jerk(100)
+    straight = np.c_[s, 0 * s]
+    arc = np.c_[s, 0.2 * np.sin(np.pi * s)]  # a bow of 20 % of D
+    k = 30  # approach to 0.1 before the target, then 1.5 turns of radius 0.1 around it
+    head = np.c_[0.9 * _min_jerk(k), np.zeros(k)]
+    phase = np.linspace(0.0, 3 * np.pi, 100 - k + 1)[1:]
+    orbit = np.vstack([head, np.c_[1 - 0.1 * np.cos(phase), -0.1 * np.sin(phase)]])
+    k = 40  # straight to 0.8 of the way, then at rest
+    short = np.vstack([np.c_[0.8 * _min_jerk(k), np.zeros(k)], np.tile([0.8, 0.0], (60, 1))])
+    slow = np.c_[s**3, 0 * s]  # straight, other timing
+    return dict(straight=straight, arc=arc, orbit=orbit, short=short, slow=slow)
+
+
+def test_p_line_reference_paths_do_not_reward_paths_that_miss():
+    paths = _reference_paths()
+    s, g = np.zeros(2), np.array([1.0, 0.0])
+    score = {k: M.straight_line_r2(p, s, g) for k, p in paths.items()}
+    line = {k: M.straight_line_r2(p, s, g, reading="line") for k, p in paths.items()}
+    # the infinite-line form: an orbit and a stop-short path score at least as high as a
+    # reaching arc (the flaw); the default does not
+    assert line["short"] == pytest.approx(1.0) and line["orbit"] > line["arc"]
+    assert score["straight"] == pytest.approx(1.0) and score["slow"] == pytest.approx(1.0)
+    assert score["orbit"] < score["arc"] < score["straight"]
+    assert score["short"] < score["arc"]
+    # for a reaching path the readings agree within a few hundredths
+    assert score["arc"] == pytest.approx(line["arc"], abs=0.03)
+    for reading in ("segment", "two_way"):
+        assert M.straight_line_r2(paths["arc"], s, g, reading=reading) == pytest.approx(
+            line["arc"], abs=0.06
+        )
+    # stop-short by 0.2: the last sample is predicted at the target, residual 0.2 m
+    ss_tot = np.sum((paths["short"] - paths["short"].mean(0)) ** 2)
+    resid = paths["short"][:, 0] * 0.25  # covered fraction c = x / 0.8, model at c * 1
+    assert score["short"] == pytest.approx(1 - np.sum(resid**2) / ss_tot, rel=1e-9)
+
+
+def test_p_line_target_disc():
+    s, g = np.zeros(2), np.array([1.0, 0.0])
+    t = _min_jerk(100)
+    to_edge = np.c_[0.9 * t, 0 * t]  # a straight reach that stops on a 0.1 tolerance's edge
+    x = to_edge[:, 0]  # charged for the 0.1 to the centre: model x / 0.9, residual x / 9
+    expected = 1 - np.sum((x / 9) ** 2) / np.sum((x - x.mean()) ** 2)
+    assert M.straight_line_r2(to_edge, s, g) == pytest.approx(expected, rel=1e-9)
+    assert expected < 0.97
+    assert M.straight_line_r2(to_edge, s, g, target_radius=0.1) == pytest.approx(1.0)
+    short = np.c_[0.85 * t, 0 * t]  # 5 cm outside the disc
+    r = M.straight_line_r2(short, s, g, target_radius=0.1)
+    assert r < 1.0 and r > M.straight_line_r2(short, s, g)
 
 
 def test_p_line_degenerate_and_shapes():
@@ -208,8 +271,10 @@ def test_strict_signs_break_under_noise_but_not_with_dead_band():
     rng = np.random.default_rng(7)
     a = a + 2e-4 * rng.standard_normal(100)
     b = b + 2e-4 * rng.standard_normal(100)
-    assert M.phase_changes(a, b).n_phases == 2
-    assert M.phase_changes(a, b, direction_tolerance=0.0).n_phases >= 3  # spurious phase
+    assert M.phase_changes(a, b, method="slopes").n_phases == 2
+    # strict signs: a spurious phase; the burst reading has no dead band to get wrong
+    assert M.phase_changes(a, b, method="slopes", direction_tolerance=0.0).n_phases >= 3
+    assert M.phase_changes(a, b, direction_tolerance=0.0).n_phases == 2
 
 
 def test_larger_noise_needs_smoothing():
@@ -218,6 +283,73 @@ def test_larger_noise_needs_smoothing():
     a = a + 1e-3 * rng.standard_normal(100)
     b = b + 1e-3 * rng.standard_normal(100)
     assert M.phase_changes(a, b, smooth=5).n_phases == 3
+
+
+ROBUST_PATTERNS = {
+    # name: (agonist, antagonist, label); peaks 0.5, noise below is 0.2 % of the peak
+    "biphasic": (burst(0.25), burst(0.6), "F-E"),
+    "triphasic": (burst(0.2) + 0.6 * burst(0.75), burst(0.45), "F-E-F"),
+    "extensor_led": (burst(0.45), burst(0.2) + 0.6 * burst(0.75), "E-F-E"),
+    "biphasic_late_wiggle": (burst(0.25) + 0.02 * burst(0.8, 0.03), burst(0.55), "F-E"),
+    "saturated_co_contraction": (np.clip(T100 / 0.1, 0, 1), np.clip(T100 / 0.1, 0, 1), "none"),
+    "co_contraction_unequal": (burst(0.4), 0.6 * burst(0.4), "F"),
+}
+
+
+@pytest.mark.parametrize("name", sorted(ROBUST_PATTERNS))
+def test_burst_reading_is_robust_to_noise_smoothing_and_dead_band(name):
+    a, b, label = ROBUST_PATTERNS[name]
+    peak = max(a.max(), b.max())
+    for seed in range(10):
+        rng = np.random.default_rng(seed)
+        na = a + 0.002 * peak * rng.standard_normal(a.shape)
+        nb = b + 0.002 * peak * rng.standard_normal(b.shape)
+        for smooth in (1, 3, 4, 5):
+            for band in (0.02, 0.05, 0.10):
+                pattern = M.phase_changes(na, nb, smooth=smooth, direction_tolerance=band)
+                assert pattern.label == label, (seed, smooth, band, pattern)
+                assert pattern.triphasic == (label.count("-") == 2)
+
+
+def test_slope_reading_flips_where_the_burst_reading_does_not():
+    # the knife edges the burst reading removes: noise of 0.2 % of the peak, or a dead band
+    # of 2 % instead of 5 %, turns the slope reading's biphasic pattern triphasic
+    a, b, _ = ROBUST_PATTERNS["biphasic_late_wiggle"]
+    assert M.phase_changes(a, b, method="slopes").label == "F-E"
+    flips = {0.02: 0, 0.05: 0, "bursts": 0}
+    for seed in range(20):
+        rng = np.random.default_rng(seed)
+        na, nb = a + 1e-3 * rng.standard_normal(100), b + 1e-3 * rng.standard_normal(100)
+        for band in (0.02, 0.05):
+            pattern = M.phase_changes(na, nb, method="slopes", direction_tolerance=band)
+            flips[band] += pattern.n_phases >= 3
+        flips["bursts"] += M.phase_changes(na, nb).label != "F-E"
+    assert flips[0.02] == 20 and flips[0.05] >= 10 and flips["bursts"] == 0
+
+
+@pytest.mark.parametrize("method", M.PHASE_METHODS)
+def test_oscillation_is_reported_not_triphasic(method):
+    square = (np.sin(2 * np.pi * 4.5 * T100) > 0).astype(float)  # 9 half-periods, saturated
+    pattern = M.phase_changes(square, 1.0 - square, method=method)
+    assert pattern.n_phases == 9 and pattern.oscillating
+    assert pattern.label == "oscillating (9)" and not pattern.triphasic
+    literal = M.phase_changes(square, 1.0 - square, method=method, max_phases=None)
+    assert literal.triphasic and literal.label == "-".join("FE" * 5)[:17]
+    # a closing antagonist burst after the triphasic pattern is 4 phases, still triphasic
+    a = burst(0.15) + 0.6 * burst(0.55)
+    b = burst(0.35) + 0.6 * burst(0.8)
+    four = M.phase_changes(a, b, method=method)
+    assert four.label == "F-E-F-E" and four.triphasic
+
+
+def test_burst_change_indices_at_the_hand_overs():
+    a, b, _ = ROBUST_PATTERNS["triphasic"]
+    pattern = M.phase_changes(a, b)
+    k1, k2 = pattern.change_indices  # where a - b crosses the middle of each swing
+    d = a - b
+    assert abs(d[k1] - 0.5 * (d.max() + d.min())) < 0.05 or 28 <= k1 <= 36
+    assert 28 <= k1 <= 36 and 52 <= k2 <= 65
+    assert pattern.leader == 0 and pattern.delta_max == pytest.approx(np.ptp(d), rel=0.01)
 
 
 def test_order_auto_versus_given():
@@ -293,3 +425,19 @@ def test_fitts_degenerate():
     assert math.isnan(a) and math.isnan(b)
     with pytest.raises(ValueError, match=r"\(N,\)"):
         M.fitts_correlation([2, 3, 4], [0.5, 0.6])
+
+
+def test_v_bell_validity_margin():
+    t = np.arange(100) * 0.01  # the peak at t = 0.3 is sample 30
+    dip = 0.366  # m/s, the deepest dip after the peak; threshold 0.1 * 3.78 = 0.378 m/s
+    v = 3.78 * np.exp(-((t - 0.3) ** 2) / (2 * 0.08**2))
+    v = np.maximum(v, np.where(t > 0.3, dip, 0.0))
+    fit = M.fit_gaussian_profile(v, dt=0.01)
+    assert fit.valid and fit.threshold_speed == pytest.approx(0.378)
+    assert fit.dip_before == pytest.approx(v[:30].min()) and fit.dip_after == pytest.approx(dip)
+    assert fit.margin_after == pytest.approx(0.012) and fit.margin == pytest.approx(0.012)
+    assert fit.margin_before == pytest.approx(0.378 - v[0])
+    # 2 cm/s higher and the same profile is the paper's "-", by a margin of -0.008 m/s
+    invalid = M.fit_gaussian_profile(np.maximum(v, np.where(t > 0.3, 0.386, 0.0)), dt=0.01)
+    assert not invalid.valid and invalid.reason == "no_offset"
+    assert invalid.margin == pytest.approx(-0.008)
