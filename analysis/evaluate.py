@@ -16,16 +16,21 @@ Pipeline of `evaluate_workdir` (choices, see BUILD_NOTES.md):
      ones are averaged.  Position, speed (|v| per rollout, then averaged), activations and
      commands share one keep mask.  Identical rollouts (a deterministic policy on a noise-free
      model) skip the filter: their speed integrals differ by float rounding only.
-  3. Metrics of the mean rollout: p_line = `straight_line_r2` of the mean hand path (x, y)
-     against the line from `arm_suite.START_HAND` to `arm_suite.EVALUATION_TARGET`; v_bell =
-     `bell_shape_r2` of the mean speed on normalised time (dt = 1 / (num_points - 1));
-     u_triphasic = `triphasic_score` of `triphasic_pairs` of the mean activations, with
-     u_triphasic_pairs = the number of triphasic pairs (the table's asterisk when >= 2).
+  3. Metrics of the mean rollout: p_line = `straight_line_r2` (arc-length reading) of the mean
+     hand path (x, y) against the straight movement from `arm_suite.START_HAND` to the cell's
+     tolerance disc around `arm_suite.EVALUATION_TARGET`; v_bell = `bell_shape_r2` of the mean
+     speed on normalised time (dt = 1 / (num_points - 1)), with its validity margin
+     (v_bell_margin, m/s: the smaller distance of the deepest dip on either side of the peak
+     under 10 % of the peak; < 0 = invalid); u_triphasic = `triphasic_score` of the burst
+     reading of `pair_patterns` of the mean activations, with u_triphasic_pairs = the number
+     of triphasic pairs (the table's asterisk when >= 2) and u_triphasic_sequence = each
+     pair's phase sequence ('F-E-F', 'oscillating (9)', 'none').
   4. Movement time: mean and std (ddof=0) of the success times of all successful rollouts
      (not only the kept ones); NaN with a warning and a note when none succeeded.
 Outputs, in `<workdir>/evaluation/`: metrics.json (NaN written as null: read it back with
 `load_metrics`, which restores NaN), rollouts.npz, hand_paths.png, velocity_profiles.png,
-muscle_patterns.png, table.md and table.csv (this cell in the paper's layout), rollout.gif.
+muscle_patterns.png, table.md and table.csv (this cell in the paper's layout), rollout.gif
+(480 x 360, labelled with the cell and the time).
 """
 
 import json
@@ -60,6 +65,7 @@ EVALUATION_DIR = "evaluation"
 NUMERIC_KEYS = (
     "p_line",
     "v_bell",
+    "v_bell_margin",
     "u_triphasic",
     "u_triphasic_pairs",
     "movement_time",
@@ -120,9 +126,15 @@ def _identical(signals: Sequence[np.ndarray]) -> bool:
 
 
 def evaluate_rollouts(
-    rollouts: rollouts_lib.Rollouts, outlier_factor: float = 1.5, num_points: int = 100
+    rollouts: rollouts_lib.Rollouts,
+    outlier_factor: float = 1.5,
+    num_points: int = 100,
+    target_radius: float = 0.0,
 ) -> Tuple[Dict, Dict]:
     """Preprocessing and metrics of collected rollouts (no files; warnings are emitted).
+
+    target_radius: the cell's position tolerance (m); p_line's straight movement ends where the
+    mean path enters (or comes nearest to) that disc (`metrics.straight_line_r2`).
 
     Returns:
       (results, arrays): results is the metrics dict (NaN for undefined values, see the module
@@ -185,17 +197,14 @@ def evaluate_rollouts(
 
     start = np.asarray(arm_suite.START_HAND, float)[:2]
     target = np.asarray(arm_suite.EVALUATION_TARGET, float)[:2]
-    p_line = metrics.straight_line_r2(mean_path[:, :2], start, target)
+    p_line = metrics.straight_line_r2(
+        mean_path[:, :2], start, target, target_radius=float(target_radius or 0.0)
+    )
     fit = metrics.fit_gaussian_profile(mean_speed, dt=1.0 / (num_points - 1))
-    pairs = metrics.triphasic_pairs(mean_act)
-    with warnings.catch_warnings():  # the same degenerate input already warned once above
-        warnings.simplefilter("ignore", metrics.MetricWarning)
-        phases = {
-            name: metrics.phase_changes(
-                mean_act[:, arm_suite.MUSCLES.index(ag)], mean_act[:, arm_suite.MUSCLES.index(an)]
-            ).n_phases
-            for name, (ag, an) in metrics.PAIRS.items()
-        }
+    patterns = metrics.pair_patterns(mean_act, arm_suite.MUSCLES)
+    pairs = {k: p.triphasic for k, p in patterns.items()}
+    phases = {k: p.n_phases for k, p in patterns.items()}
+    labels = {k: p.label for k, p in patterns.items()}
     if kept == 0:
         u_triphasic, n_pairs = float("nan"), float("nan")
     else:
@@ -227,11 +236,21 @@ def evaluate_rollouts(
             onset=fit.onset,
             offset=fit.offset,
             time_unit="normalised",
+            threshold=fit.threshold,
+            threshold_speed=fit.threshold_speed,
+            dip_before=fit.dip_before,
+            dip_after=fit.dip_after,
+            margin_before=fit.margin_before,
+            margin_after=fit.margin_after,
+            speed_unit="m/s",
         ),
+        v_bell_margin=fit.margin,
         u_triphasic=u_triphasic,
         u_triphasic_pairs=n_pairs,
         u_triphasic_per_pair={k: bool(v) for k, v in pairs.items()},
         u_triphasic_phases=phases,
+        u_triphasic_sequence=labels,
+        u_triphasic_method="bursts",
         movement_time=mt,
         movement_time_std=mt_std,
         success_rate=float(success.mean()),
@@ -258,6 +277,7 @@ def _write_figures(out_dir, rollouts, arrays, cell, results, title):
     shown = np.nonzero(keep)[0] if keep.any() else np.arange(rollouts.num_rollouts)
     tolerance = arm_suite.tolerance_for_index(cell["index_of_difficulty"])
     files = {}
+    mt = (results["movement_time"], results["movement_time_std"])
     files["hand_paths"] = figures.plot_hand_paths(
         [rollouts.hand_position[i] for i in shown],
         arm_suite.START_HAND,
@@ -266,6 +286,7 @@ def _write_figures(out_dir, rollouts, arrays, cell, results, title):
         mean_path=arrays["mean_hand_position"],
         target_radius=tolerance,
         title=f"{title}: p_line R²={_fmt(results['p_line'])}",
+        movement_time=mt,
     )
     files["velocity_profiles"] = figures.plot_velocity_profiles(
         arrays["normalised_speed"][shown],
@@ -273,11 +294,13 @@ def _write_figures(out_dir, rollouts, arrays, cell, results, title):
         mean=arrays["mean_speed"],
         fit=arrays["fit"],
         title=f"{title}: v_bell R²={_fmt(results['v_bell'])}",
+        movement_time=mt,
     )
     files["muscle_patterns"] = figures.plot_muscle_patterns(
         arrays["mean_activation"],
         os.path.join(out_dir, "muscle_patterns.png"),
         title=f"{title}: u_triphasic={_fmt(results['u_triphasic'], 0)}",
+        movement_time=mt,
     )
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", metrics.MetricWarning)
@@ -310,6 +333,41 @@ def _fmt(value, decimals=2):
     except (TypeError, ValueError):
         return "-"
     return f"{value:.{decimals}f}" if math.isfinite(value) else "-"
+
+
+def render_video(
+    env_name, policy, path, seed=0, deterministic=True, width=None, height=None, max_steps=None
+):
+    """Renders evaluation rollout 0 (the same episode as `collect_rollouts`' first) to a GIF
+    of `arm_suite.render.DEFAULT_WIDTH` x `DEFAULT_HEIGHT` pixels (unless given) at 50 fps,
+    each frame labelled with the cell's name and the episode time (s).  Returns the path."""
+    from arm_suite import render  # deferred: only videos need Pillow and imageio
+
+    env = arm_suite.load(
+        env_name,
+        seed=rollouts_lib.rollout_seed(seed, 0),
+        evaluation=True,
+        observation_mode="flat",
+    )
+    env.random_state.seed(rollouts_lib.rollout_seed(seed, 0))
+    rng = None if deterministic else np.random.default_rng(seed)
+
+    def act(time_step):
+        obs = arm_suite.policy_observation(time_step.observation)[None]
+        return np.asarray(policy(obs, deterministic=deterministic, rng=rng), np.float64)[0]
+
+    frames = render.render_frames(
+        env,
+        act,
+        num_steps=max_steps,
+        width=width or render.DEFAULT_WIDTH,
+        height=height or render.DEFAULT_HEIGHT,
+        label=env_name,
+        every=2,
+    )
+    path = os.fspath(path)
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    return render.write_video(frames, path, fps=50)
 
 
 def evaluate_workdir(
@@ -363,7 +421,12 @@ def evaluate_workdir(
             deterministic=deterministic,
             progress=progress,
         )
-        results, arrays = evaluate_rollouts(rollouts, outlier_factor, num_points)
+        results, arrays = evaluate_rollouts(
+            rollouts,
+            outlier_factor,
+            num_points,
+            target_radius=arm_suite.tolerance_for_index(cell["index_of_difficulty"]),
+        )
     seen = set()
     messages = []
     for w in caught:  # re-emit to the caller, once each, and keep them in metrics.json
@@ -381,9 +444,7 @@ def evaluate_workdir(
     if video:
         gif = os.path.join(out_dir, "rollout.gif")
         try:
-            rollouts_lib.render_rollout_video(
-                env_name, policy, gif, seed=seed, deterministic=deterministic
-            )
+            render_video(env_name, policy, gif, seed=seed, deterministic=deterministic)
             files["video"] = gif
         except Exception as e:  # a missing GL backend must not lose the metrics
             message = f"video not rendered ({type(e).__name__}: {e}); set MUJOCO_GL=egl or osmesa"
@@ -410,7 +471,11 @@ def evaluate_workdir(
             dt=rollouts.dt,
             start=list(arm_suite.START_HAND),
             target=list(arm_suite.EVALUATION_TARGET),
-            p_line_line="infinite line START_HAND -> EVALUATION_TARGET (x, y)",
+            p_line_reading=(
+                "arc_length: straight movement START_HAND -> the cell's tolerance disc "
+                "around EVALUATION_TARGET (x, y), matched by the fraction of path length"
+            ),
+            u_triphasic_reading="bursts (metrics.phase_changes)",
             movement_time_over="all successful rollouts",
         ),
         files=files,

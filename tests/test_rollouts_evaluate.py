@@ -283,6 +283,18 @@ def test_evaluate_workdir_writes_metrics_and_figures(tiny_workdir):
     assert any("movement_time" in note for note in data["notes"])
     assert data["u_triphasic"] in (0, 1)
     assert set(data["u_triphasic_per_pair"]) == {"S", "B", "E"}
+    assert set(data["u_triphasic_sequence"]) == {"S", "B", "E"}
+    for name, label in data["u_triphasic_sequence"].items():
+        n = data["u_triphasic_phases"][name]
+        assert label == ("none" if n == 0 else label) and isinstance(label, str)
+        assert data["u_triphasic_per_pair"][name] == (3 <= n <= 4)
+    fit = data["v_bell_fit"]
+    assert fit["threshold_speed"] == pytest.approx(0.1 * fit["v_peak"])
+    margin = min(
+        fit["threshold_speed"] - fit["dip_before"], fit["threshold_speed"] - fit["dip_after"]
+    )
+    assert data["v_bell_margin"] == pytest.approx(margin)
+    assert (data["v_bell"] is not None) == (margin >= 0)
     for key in ("p_line", "v_bell"):
         assert data[key] is None or isinstance(data[key], float)
     loaded = evaluate.load_metrics(tiny_workdir)
@@ -342,3 +354,70 @@ def test_fitts_from_cells():
     assert fit["a"] == pytest.approx(0.2) and fit["b"] == pytest.approx(0.1)
     assert fit["ids"] == [2, 3, 4, 5]
     assert math.isnan(out[("baseline", "pos")]["R_F"])
+
+
+def test_evaluation_video_is_large_and_labelled(tmp_path):
+    from PIL import Image
+
+    path = evaluate.render_video(
+        "baseline_pos_id2", ConstantPolicy(np.full(6, 0.3)), tmp_path / "v.gif", max_steps=4
+    )
+    with Image.open(path) as im:
+        assert im.size == (480, 360)
+        frames = []
+        for i in range(im.n_frames):
+            im.seek(i)
+            frames.append(np.asarray(im.convert("RGB")))
+    assert len(frames) == 3  # steps 0, 2, 4: every second control step at 50 fps
+    # the label box: near-black background behind white text in the top-left corner
+    corner = frames[0][:24, :200].reshape(-1, 3)
+    assert (corner.max(axis=1) < 40).mean() > 0.3 and (corner.min(axis=1) > 200).any()
+    assert not np.array_equal(frames[0][:24, :200], frames[-1][:24, :200])  # the time moves
+
+
+def test_ensure_headless_gl_choices():
+    from arm_suite import render
+
+    def have(*names):
+        return lambda name: name in names
+
+    env = {}
+    assert render.ensure_headless_gl(env, have("EGL", "OSMesa")) == "egl" and env == {
+        "MUJOCO_GL": "egl"
+    }
+    env = {}
+    assert render.ensure_headless_gl(env, have("OSMesa")) == "osmesa"
+    env = {"MUJOCO_GL": "glfw"}  # the user's choice wins
+    assert render.ensure_headless_gl(env, have("EGL")) == "glfw" and env["MUJOCO_GL"] == "glfw"
+    env = {"DISPLAY": ":0"}  # a display: dm_control's own default stays
+    assert render.ensure_headless_gl(env, have("EGL")) == "" and "MUJOCO_GL" not in env
+    env = {}
+    assert render.ensure_headless_gl(env, have()) == "" and env == {}
+
+
+def test_headless_import_prints_no_glfw_error():
+    import subprocess
+    import sys
+
+    # arm_suite/render.py loaded by path (importing arm_suite would import dm_control first)
+    code = (
+        "import importlib.util, os\n"
+        f"spec = importlib.util.spec_from_file_location('r', {os.path.abspath(render_path())!r})\n"
+        "r = importlib.util.module_from_spec(spec); spec.loader.exec_module(r)\n"
+        "print(r.ensure_headless_gl())\n"
+        "from dm_control import mujoco\n"
+        "print(os.environ['MUJOCO_GL'])\n"
+    )
+    env = {
+        k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "DISPLAY", "WAYLAND_DISPLAY")
+    }
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert "GLFW" not in out.stderr and out.stdout.split() == ["egl", "egl"]
+    env["MUJOCO_GL"] = "osmesa"
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert out.stdout.split()[0] == "osmesa"  # kept (dm_control may then lack OSMesa here)
+
+
+def render_path():
+    return os.path.join(os.path.dirname(arm_suite.__file__), "render.py")
