@@ -21,6 +21,18 @@ Input: a list of per-cell result dicts::
      'p_line_std': 0.01, 'v_bell_std': ..., 'u_triphasic_std': ..., 'movement_time_std': ...,
      'u_triphasic_pairs': 2, 'n_seeds': 3}
 
+Convergence (optional keys ``n_converged`` and ``n_seeds``): ``n_converged`` is the number of
+the cell's seeds whose agent counts (training converged and the agent reaches the evaluation
+target; the caller aggregates the metrics over those seeds only).  A cell with
+``n_converged == 0`` shows ``n/c`` in place of every value -- the path, profile and muscle
+pattern of an agent that does not reach are not those of a reach, so no bare value stands for
+it -- and is left out of R_F; a cell with ``0 < n_converged < n_seeds`` carries ``[k/n]``.
+
+Layouts: ``build_table`` is the paper's full layout (lines of ~500 characters: for files and
+spreadsheets); ``to_compact_markdown`` is one table per model (rows requirement x metric,
+columns ID 2..5, R_F in the ID2 column of its row), cells without the spread, each line under
+``COMPACT_WIDTH`` characters: for a terminal.
+
 A metric key that is absent or None counts as missing (blank cell); NaN counts as invalid
 ("-").  R_F is computed here: ``metrics.fitts_correlation`` of the cells' movement times
 (s) against their IDs, over the IDs of that model and requirement that have a finite
@@ -47,8 +59,17 @@ __all__ = [
     "to_csv",
     "long_rows",
     "write_table",
+    "compact_tables",
+    "to_compact_markdown",
     "MIN_IDS_FOR_RF",
+    "NOT_CONVERGED",
+    "COMPACT_WIDTH",
 ]
+
+NOT_CONVERGED = "n/c"
+"""Cell text for a cell none of whose seeds converged (see the module docstring)."""
+COMPACT_WIDTH = 120
+"""Lines of ``to_compact_markdown`` are shorter than this (characters)."""
 
 MIN_IDS_FOR_RF = 3
 """Fewest IDs with a finite movement time for R_F to be computed."""
@@ -138,11 +159,26 @@ def _index_results(results: Iterable[Mapping]) -> Dict[Tuple[str, str, int], Map
     return cells
 
 
+def _n_converged(r: Mapping) -> Optional[int]:
+    value = r.get("n_converged")
+    return None if value is None or _is_invalid(value) else int(value)
+
+
+def _marker(r: Mapping) -> str:
+    """' [k/n]' when only some seeds converged, else ''."""
+    k, n = _n_converged(r), r.get("n_seeds")
+    if k is None or n is None or _is_invalid(n) or k >= int(n) or k == 0:
+        return ""
+    return f" [{k}/{int(n)}]"
+
+
 def _r_f(cells: Mapping[Tuple[str, str, int], Mapping], model: str, requirement: str):
     """(r or None, note or None) for one model and requirement."""
     run = {k[2]: r for k, r in cells.items() if k[0] == model and k[1] == requirement}
     if not run:
         return None, None
+    left_out = sorted(i for i, r in run.items() if _n_converged(r) == 0)
+    run = {i: r for i, r in run.items() if i not in left_out}
     ids, mts = [], []
     for index in sorted(run):
         mt = run[index].get("movement_time")
@@ -152,14 +188,17 @@ def _r_f(cells: Mapping[Tuple[str, str, int], Mapping], model: str, requirement:
     if len(ids) < MIN_IDS_FOR_RF:
         return None, (
             f"R_F for {model}, {requirement} not computed: movement times for "
-            f"{len(ids)} ID(s) {ids}, need at least {MIN_IDS_FOR_RF}."
+            f"{len(ids)} ID(s) {ids}, need at least {MIN_IDS_FOR_RF}"
+            + (f" (not converged: IDs {left_out})." if left_out else ".")
         )
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", metrics.MetricWarning)
         r = metrics.fitts_correlation(ids, mts, min_points=MIN_IDS_FOR_RF)
     note = None
     if len(ids) < len(IDS):
-        note = f"R_F for {model}, {requirement} over IDs {ids} only."
+        note = f"R_F for {model}, {requirement} over IDs {ids} only" + (
+            f" (not converged: IDs {left_out})." if left_out else "."
+        )
     if _is_invalid(r):
         note = (
             f"R_F for {model}, {requirement} undefined (constant movement time over IDs "
@@ -168,8 +207,10 @@ def _r_f(cells: Mapping[Tuple[str, str, int], Mapping], model: str, requirement:
     return r, note
 
 
-def format_cells(results: Sequence[Mapping]) -> Tuple[Dict[Key, str], List[str]]:
-    """The text of every cell that was run, and the notes.
+def format_cells(
+    results: Sequence[Mapping], spread: bool = True
+) -> Tuple[Dict[Key, str], List[str]]:
+    """The text of every cell that was run, and the notes (``spread=False``: without '±').
 
     Returns:
       ({(metric, requirement, model, ID or 'all'): 'ours (paper)'}, notes).  Cells not run
@@ -190,9 +231,14 @@ def format_cells(results: Sequence[Mapping]) -> Tuple[Dict[Key, str], List[str]]
                 and not _is_invalid(r["u_triphasic_pairs"])
                 and float(r["u_triphasic_pairs"]) >= 2
             )
-            ours = _ours_text(metric, r.get(metric), r.get(f"{metric}_std"), star)
-            if ours is None:
-                continue
+            if _n_converged(r) == 0:
+                ours = NOT_CONVERGED
+            else:
+                std = r.get(f"{metric}_std") if spread else None
+                ours = _ours_text(metric, r.get(metric), std, star)
+                if ours is None:
+                    continue
+                ours += _marker(r)
             out[(metric, requirement, model, index)] = (
                 f"{ours} ({_paper_text(metric, requirement, model, index)})"
             )
@@ -243,11 +289,63 @@ def build_table(results: Sequence[Mapping]) -> ResultsTable:
         "R_F: Pearson r of movement time vs ID over the IDs run (one value per model and "
         "requirement, under the model's ID2 column).",
     ]
+    if any(_n_converged(r) is not None for r in results):
+        legend.append(
+            f"{NOT_CONVERGED}: no seed of the cell converged to an agent that reaches the "
+            "target (no value shown, left out of R_F); [k/n]: values over the k of n seeds "
+            "that did."
+        )
     if seeds:
         legend.append("Seeds per cell: " + ", ".join(map(str, seeds)) + ".")
     return ResultsTable(
         ("metric", "requirement", *_column_names()), tuple(rows), tuple(legend + notes)
     )
+
+
+def compact_tables(results: Sequence[Mapping]) -> List[Tuple[str, ResultsTable]]:
+    """The terminal layout: [(model, table)] for each model with a run cell; each table has
+    rows (requirement, metric) for the requirements run, columns ID2..ID5, R_F in its row's
+    ID2 column, cells 'ours[*][ [k/n]] (paper)' without the spread."""
+    cells, notes = format_cells(results, spread=False)
+    run = _index_results(results)
+    out = []
+    for model in MODELS:
+        requirements = [q for q in REQUIREMENTS if any(k[:2] == (model, q) for k in run)]
+        if not requirements:
+            continue
+        rows = []
+        for requirement in requirements:
+            for metric in METRICS:
+                if metric == "R_F":
+                    text = cells.get((metric, requirement, model, "all"), "")
+                    row = [text] + [""] * (len(IDS) - 1)
+                else:
+                    row = [cells.get((metric, requirement, model, i), "") for i in IDS]
+                rows.append((requirement, metric, *row))
+        header = ("requirement", "metric", *(f"ID{i}" for i in IDS))
+        model_notes = tuple(n for n in notes if f" {model}, " in n)
+        out.append((model, ResultsTable(header, tuple(rows), model_notes)))
+    return out
+
+
+def _aligned(header: Sequence[str], rows: Sequence[Sequence[str]]) -> List[str]:
+    widths = [max(len(str(c)) for c in col) for col in zip(header, *rows)]
+
+    def line(cells):
+        return "| " + " | ".join(str(c).ljust(w) for c, w in zip(cells, widths)) + " |"
+
+    return [line(header), "|" + "|".join("-" * (w + 2) for w in widths) + "|"] + [
+        line(r) for r in rows
+    ]
+
+
+def to_compact_markdown(results: Sequence[Mapping]) -> str:
+    """``compact_tables`` as aligned Markdown, one '### <model>' section each, notes after."""
+    lines = []
+    for model, t in compact_tables(results):
+        lines += [f"### {model}", ""] + _aligned(t.header, t.rows) + [""]
+        lines += [f"- {n}" for n in t.notes] + ([""] if t.notes else [])
+    return "\n".join(lines) + "\n"
 
 
 def to_markdown(table: ResultsTable) -> str:

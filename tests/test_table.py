@@ -150,3 +150,67 @@ def test_r_f_constant_movement_time_is_dash():
     cells, notes = table.format_cells(results)
     assert ("R_F", "pos_vel", "baseline", "all") not in cells
     assert np.all([("need at least 3" in n) for n in notes if "baseline, pos_vel" in n])
+
+
+def test_not_converged_cells_show_no_value_and_leave_r_f():
+    results = [
+        {
+            "model": "baseline",
+            "requirement": "pos_vel",
+            "index_of_difficulty": k,
+            "p_line": 0.84,
+            "v_bell": 0.7,
+            "u_triphasic": 1,
+            "u_triphasic_pairs": 2,
+            "movement_time": 0.3 + 0.1 * k,
+            "n_seeds": 3,
+            "n_converged": n,
+        }
+        for k, n in ((2, 0), (3, 3), (4, 2), (5, 3))
+    ]
+    cells, notes = table.format_cells(results)
+    paper_p = paper.paper_value("p_line", "pos_vel", "baseline", 2)
+    assert cells[("p_line", "pos_vel", "baseline", 2)] == f"n/c ({paper_p:.2f})"
+    assert cells[("u_triphasic", "pos_vel", "baseline", 2)].startswith("n/c (")
+    assert cells[("p_line", "pos_vel", "baseline", 3)].startswith("0.84 (")
+    assert cells[("p_line", "pos_vel", "baseline", 4)].startswith("0.84 [2/3] (")
+    assert cells[("u_triphasic", "pos_vel", "baseline", 4)].startswith("1* [2/3] (")
+    # R_F over the converged IDs 3, 4, 5 only (an exact line), with a note naming ID 2
+    assert cells[("R_F", "pos_vel", "baseline", "all")].startswith("1.000 (")
+    assert any("over IDs [3, 4, 5] only (not converged: IDs [2])." in n for n in notes)
+    text = table.to_markdown(table.build_table(results))
+    assert text.split("| p_line | pos_vel |")[1].split("|")[0].strip().startswith("n/c (")
+    assert "n/c: no seed" in text
+
+
+def test_compact_layout_fits_a_terminal():
+    worst = []
+    for model in paper.MODELS:
+        for requirement in paper.REQUIREMENTS:
+            for k in paper.IDS:
+                worst.append(
+                    {
+                        "model": model,
+                        "requirement": requirement,
+                        "index_of_difficulty": k,
+                        "p_line": -0.1234,
+                        "v_bell": -0.5678,
+                        "u_triphasic": 0.6667,
+                        "u_triphasic_pairs": 2,
+                        "movement_time": 0.3 + 0.1 * k + 0.01 * (k % 2),
+                        "p_line_std": 0.11,
+                        "n_seeds": 3,
+                        "n_converged": 2,
+                    }
+                )
+    full = table.to_markdown(table.build_table(worst))
+    assert max(len(line) for line in full.splitlines()) > 400  # the paper's layout
+    compact = table.to_compact_markdown(worst)
+    lines = compact.splitlines()
+    assert max(len(line) for line in lines) < table.COMPACT_WIDTH
+    assert [line for line in lines if line.startswith("### ")] == [f"### {m}" for m in paper.MODELS]
+    rows = [line for line in lines if line.startswith("| pos_vel_acc | v_bell")]
+    assert len(rows) == 4 and "-0.57 [2/3] (" in rows[0] and "±" not in compact
+    # every table line of one model has the same width (aligned columns)
+    block = compact.split("### hybrid")[1].split("\n\n")[1].splitlines()
+    assert len({len(line) for line in block}) == 1 and len(block) == 2 + 3 * 4
