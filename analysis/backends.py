@@ -104,6 +104,43 @@ def figures_of(workdir):
     return sorted(found)
 
 
+PROGRESS_FILE = "progress.json"
+PROGRESS_EVERY_S = 20.0
+"""A job rewrites `<workdir>/progress.json` at most this often (s) while it trains."""
+
+
+def write_progress(workdir, **fields):
+    """`<workdir>/progress.json`: the job's phase and counters, read by the study's progress
+    lines and its --status view (`analysis.study.job_progress`); `updated` is epoch s."""
+    write_json_atomic(
+        os.path.join(workdir, PROGRESS_FILE), dict(fields, updated=time.time(), pid=os.getpid())
+    )
+
+
+def progress_writer(workdir, every=PROGRESS_EVERY_S):
+    """agents.train's on_iteration hook: progress.json with steps, total_steps and the env
+    steps/s since the previous write, at most every `every` s (a clock read otherwise)."""
+    last = {"time": None, "steps": 0}
+
+    def hook(trainer):
+        now = time.monotonic()
+        if last["time"] is not None and now - last["time"] < every:
+            return
+        rate = None
+        if last["time"] is not None:
+            rate = (trainer.steps - last["steps"]) / max(now - last["time"], 1e-9)
+        last.update(time=now, steps=trainer.steps)
+        write_progress(
+            workdir,
+            phase="training",
+            steps=int(trainer.steps),
+            total_steps=int(trainer.config.total_steps),
+            steps_per_s=rate,
+        )
+
+    return hook
+
+
 def run_job(job: Job) -> dict:
     """Train (or resume, or skip if finished) then evaluate one job; returns its result dict,
     also written, less its metrics (see evaluation/metrics.json), to `<workdir>/job.json`.
@@ -134,8 +171,10 @@ def run_job(job: Job) -> dict:
         preset=job.preset,
         overrides=list(job.overrides),
         progress=False,
+        on_iteration=progress_writer(job.workdir),
     )
     t1 = time.perf_counter()
+    write_progress(job.workdir, phase="evaluating")
     metrics = evaluate_workdir(
         job.workdir,
         num_rollouts=job.rollouts,
