@@ -16,7 +16,9 @@ PRESETS = {
     # The study's budget (BUILD_NOTES.md, "Choosing the study preset"): the paper's DEP-only
     # warm-up of 1e6 steps into a 1e6 replay, then 5 updates of 256 every 50 steps (0.1
     # updates/step) with 128-128 networks (2.7x the updates/s of 256-256 on this CPU) and
-    # 3-step returns (faster propagation of the -0.2/step time cost), to 4e6 steps.
+    # 3-step returns (faster propagation of the -0.2/step time cost), to 4e6 steps or 3e5
+    # steps past convergence. Training targets uniform in joint space (the whole reachable
+    # workspace): the box leaves DEP no success to learn from in pos_vel_acc cells.
     "study": TrainConfig(
         mpo=MPOConfig(
             hidden_sizes=(128, 128),
@@ -29,6 +31,8 @@ PRESETS = {
         eval_every=100_000,
         eval_episodes=20,
         checkpoint_every=100_000,
+        target_distribution="joint",
+        stop_after_converged=300_000,
     ),
     # Seconds, for tests: tiny networks, tiny budget.
     "tiny": TrainConfig(
