@@ -45,6 +45,7 @@ FIXED_SETTINGS = ("preset", "overrides", "rollouts")
 AGG_METRICS = (
     "p_line",
     "v_bell",
+    "v_bell_margin",
     "u_triphasic",
     "u_triphasic_pairs",
     "movement_time",
@@ -52,6 +53,25 @@ AGG_METRICS = (
 )
 LEARNED_SUCCESS = 0.5
 """A job whose evaluation success rate is below this is reported as not having learned."""
+SUMMARY_KEYS = (
+    "preset",
+    "total_steps",
+    "steps",
+    "updates",
+    "converged",
+    "converged_step",
+    "converged_wall_s",
+    "converged_cpu_s",
+    "final_eval_success",
+    "final_target_success",
+    "stopped_early",
+    "cpu_s",
+)
+"""summary.json fields (agents.train) every result carries: the agent's budget and convergence."""
+PROGRESS_EVERY_S = 60.0
+"""The driver prints one progress line per running job this often (s)."""
+RUNNING_WITHIN_S = 3 * backends.PROGRESS_EVERY_S + 30.0
+"""A job whose progress.json is older than this (s) is not running any more."""
 INJECT_ENV = "ARM_STUDY_INJECT_FAILURE"
 
 
@@ -129,7 +149,8 @@ def _read_json(path):
 
 
 def is_finished(workdir) -> bool:
-    """Evaluation written and training finished (summary steps >= the config's total_steps)."""
+    """Evaluation written and training finished (`agents.train.training_finished`: the step
+    budget reached, or stopped early after convergence)."""
     summary = _read_json(os.path.join(workdir, "summary.json"))
     config = _read_json(os.path.join(workdir, "config.json"))
     if (
@@ -139,8 +160,11 @@ def is_finished(workdir) -> bool:
     ):
         return False
     try:
-        return summary["steps"] >= config["config"]["total_steps"]
-    except (KeyError, TypeError):  # unreadable: the job reruns and agents.train says why
+        from agents.config import TrainConfig
+        from agents.train import training_finished
+
+        return training_finished(summary, TrainConfig.from_dict(config["config"]))
+    except (KeyError, TypeError, ValueError):  # unreadable: the job reruns, agents.train says why
         return False
 
 
@@ -166,6 +190,8 @@ def load_result(workdir) -> Optional[dict]:
         )
     from analysis.evaluate import load_metrics  # nulls of invalid values back to NaN
 
+    for key in SUMMARY_KEYS:  # the summary is the record of the training, whoever ran it
+        result[key] = summary.get(key)
     result["metrics"] = load_metrics(workdir)
     return result
 
@@ -218,7 +244,7 @@ def run_study(
     study_dir,
     cells=None,
     seeds=(0,),
-    preset="quick",
+    preset="study",
     overrides=(),
     rollouts=1000,
     video=True,
@@ -228,8 +254,12 @@ def run_study(
     ray_num_cpus=1,
     retries=2,
     inject_failures: Optional[Mapping[str, int]] = None,
+    progress_every: float = PROGRESS_EVERY_S,
 ) -> dict:
     """Runs the selected (cell, seed) jobs not finished yet, then writes the report.
+
+    While jobs run, one line per running job every `progress_every` s (0: none) gives its
+    step, greedy success and ETA (`progress_line`).
 
     Args:
       cells: list of names or comma-separated patterns (see select_cells); None = all 48.
@@ -298,6 +328,7 @@ def run_study(
     if todo:
         runner = backends.make_backend(backend, concurrency, ray_address, ray_num_cpus)
         queue, done, total = list(todo), 0, len(todo)
+        reporter = _ProgressReporter(progress_every)
         try:
             while queue or runner.busy():
                 while queue and runner.has_capacity():
@@ -309,7 +340,9 @@ def run_study(
                         + (f", resuming from step {step}" if step else "")
                     )
                     runner.submit(job)
+                    reporter.add(job)
                 job, outcome = runner.next_done()
+                reporter.remove(job)
                 if outcome.ok:
                     done += 1
                     r = outcome.result
@@ -342,6 +375,7 @@ def run_study(
             _log("interrupted: stopping running jobs; rerun the same command to resume them")
             raise
         finally:
+            reporter.stop()
             runner.close()
     files.write_json_atomic(os.path.join(study_dir, "failures.json"), failures)
     results = scan_results(study_dir)
@@ -354,6 +388,201 @@ def run_study(
         ran=[j.name for j in todo],
         skipped=skipped,
     )
+
+
+# ----------------------------------------------------------------------------- progress
+def _last_log_row(workdir) -> dict:
+    """The newest row of `<workdir>/log.csv` (agents.train's evaluation log), {} if none."""
+    try:
+        with open(os.path.join(workdir, "log.csv"), newline="") as f:
+            rows = list(csv.DictReader(f))
+    except (OSError, csv.Error):
+        return {}
+    return rows[-1] if rows else {}
+
+
+def job_progress(workdir, now=None) -> dict:
+    """Where one job stands, from its files: state ('finished', 'training', 'evaluating',
+    'interrupted', 'not started'), steps, total_steps, steps_per_s (env steps/s lately),
+    eta_s (s, at that rate), eval_success / target_success (greedy success on random
+    training targets / the fixed evaluation target at the last evaluation, eval_step) and
+    age_s (s since the job last wrote progress.json)."""
+    now = time.time() if now is None else now
+    out = dict(state="not started", steps=None, total_steps=None, steps_per_s=None, eta_s=None)
+    config = _read_json(os.path.join(workdir, "config.json")) or {}
+    try:
+        out["total_steps"] = int(config["config"]["total_steps"])
+    except (KeyError, TypeError, ValueError):
+        pass
+    row = _last_log_row(workdir)
+    out["eval_step"] = int(float(row["step"])) if row.get("step") else None
+    out["eval_success"] = _float(row.get("eval_success")) if row else None
+    out["target_success"] = _float(row.get("target_success")) if row.get("target_success") else None
+    out["steps"] = out["eval_step"]
+    if is_finished(workdir):
+        summary = _read_json(os.path.join(workdir, "summary.json")) or {}
+        out.update(state="finished", steps=summary.get("steps"), age_s=None)
+        return out
+    progress = _read_json(os.path.join(workdir, backends.PROGRESS_FILE))
+    if progress is None:
+        if config or row:
+            out["state"] = "interrupted"
+        return out
+    out["age_s"] = now - float(progress.get("updated", 0.0))
+    if progress.get("steps") is not None:
+        out["steps"] = max(int(progress["steps"]), out["steps"] or 0)
+    out["total_steps"] = progress.get("total_steps") or out["total_steps"]
+    running = out["age_s"] <= RUNNING_WITHIN_S
+    if progress.get("phase") == "evaluating":
+        # Evaluation writes no progress of its own: it runs until metrics.json appears.
+        out["state"] = "evaluating" if running or out["age_s"] < 3600 else "interrupted"
+        return out
+    out["state"] = "training" if running else "interrupted"
+    rate = progress.get("steps_per_s")
+    if running and rate and out["total_steps"]:
+        out["steps_per_s"] = float(rate)
+        out["eta_s"] = max(0.0, (out["total_steps"] - out["steps"]) / float(rate))
+    return out
+
+
+def _duration(seconds) -> str:
+    if seconds is None or not math.isfinite(seconds):
+        return "n/a"
+    seconds = int(round(seconds))
+    if seconds < 3600:
+        return f"{seconds // 60}m{seconds % 60:02d}s"
+    return f"{seconds // 3600}h{seconds % 3600 // 60:02d}m"
+
+
+def progress_line(name, p: Mapping) -> str:
+    """One line of a job's progress, e.g. 'baseline_pos_id2/seed_0: training, step
+    120,000/300,000 (40 %), greedy success 0.45 (target 0.60) at step 100,000, 612 steps/s,
+    ETA 4m54s'."""
+    text = f"{name}: {p['state']}"
+    if p.get("steps") is not None:
+        text += f", step {p['steps']:,}"
+        if p.get("total_steps"):
+            text += f"/{p['total_steps']:,} ({100 * p['steps'] / p['total_steps']:.0f} %)"
+    if p.get("eval_step") is not None:
+        text += f", greedy success {_num(p.get('eval_success'))}"
+        if p.get("target_success") is not None:
+            text += f" (target {_num(p['target_success'])})"
+        text += f" at step {p['eval_step']:,}"
+    if p.get("steps_per_s"):
+        text += f", {p['steps_per_s']:.0f} steps/s, ETA {_duration(p.get('eta_s'))}"
+    return text
+
+
+class _ProgressReporter:
+    """A daemon thread printing `progress_line` for every running job every `every` s."""
+
+    def __init__(self, every):
+        import threading
+
+        self.every = float(every or 0)
+        self._jobs: Dict[str, Job] = {}
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread = None
+        if self.every > 0:
+            self._thread = threading.Thread(target=self._loop, name="study-progress", daemon=True)
+            self._thread.start()
+
+    def add(self, job):
+        with self._lock:
+            self._jobs[job.name] = job
+
+    def remove(self, job):
+        with self._lock:
+            self._jobs.pop(job.name, None)
+
+    def _loop(self):
+        while not self._stop.wait(self.every):
+            with self._lock:
+                jobs = list(self._jobs.values())
+            for job in jobs:
+                p = job_progress(job.workdir)
+                if p["state"] == "interrupted":  # a queued Ray task, or one not yet started
+                    p["state"] = "waiting"
+                _log("progress " + progress_line(job.name, p))
+
+    def stop(self):
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(5)
+
+
+def study_status(study_dir) -> List[dict]:
+    """Every job of the study directory (the cells x seeds of every run in study.json, and
+    any job directory on disk) with its `job_progress` and, for a job that failed in the
+    latest run and has not finished since, state 'failed' and the error's last line."""
+    study_dir = os.path.abspath(study_dir)
+    settings = _read_json(os.path.join(study_dir, STUDY_FILE)) or {}
+    jobs = set()
+    for run in settings.get("runs", []):
+        for cell in run.get("cells", []):
+            jobs.update((cell, int(s)) for s in run.get("seeds", []))
+    for cell in arm_suite.ALL:
+        root = os.path.join(study_dir, cell)
+        if os.path.isdir(root):
+            jobs.update(
+                (cell, int(n[5:]))
+                for n in os.listdir(root)
+                if n.startswith("seed_") and n[5:].isdigit()
+            )
+    failed = {
+        (f["cell"], int(f["seed"])): f
+        for f in (_read_json(os.path.join(study_dir, "failures.json")) or [])
+    }
+    order = {c: i for i, c in enumerate(arm_suite.ALL)}
+    rows = []
+    for cell, seed in sorted(jobs, key=lambda j: (order.get(j[0], 10**6), j[1])):
+        p = dict(job_progress(job_dir(study_dir, cell, seed)), cell=cell, seed=seed, note="")
+        if p["state"] == "finished":
+            r = load_result(job_dir(study_dir, cell, seed)) or {}
+            p["note"] = f"success {_num(success_of(r))}, " + (
+                f"converged at step {r['converged_step']:,}"
+                if r.get("converged_step") is not None
+                else "not converged"
+                if converged(r) is False
+                else "convergence n/a"
+            )
+        elif (cell, seed) in failed and p["state"] in ("interrupted", "not started"):
+            error = failed[(cell, seed)].get("error") or ""
+            p["state"], p["note"] = "failed", (error.splitlines() or [""])[-1][:60]
+        rows.append(p)
+    return rows
+
+
+def format_status(rows: Sequence[Mapping]) -> str:
+    """`study_status` as an aligned text table (lines under 120 characters) and a tally."""
+    header = ("job", "state", "steps", "greedy", "target", "steps/s", "ETA", "note")
+    body = []
+    for p in rows:
+        steps = "" if p.get("steps") is None else f"{p['steps']:,}"
+        if steps and p.get("total_steps"):
+            steps += f"/{p['total_steps']:,}"
+        body.append(
+            (
+                f"{p['cell']}/seed_{p['seed']}",
+                p["state"],
+                steps,
+                "" if p.get("eval_step") is None else _num(p.get("eval_success")),
+                "" if p.get("target_success") is None else _num(p["target_success"]),
+                f"{p['steps_per_s']:.0f}" if p.get("steps_per_s") else "",
+                _duration(p["eta_s"]) if p.get("eta_s") is not None else "",
+                p.get("note", ""),
+            )
+        )
+    widths = [max(len(str(c)) for c in col) for col in zip(header, *body)]
+    lines = [
+        "  ".join(str(c).ljust(w) for c, w in zip(row, widths)).rstrip() for row in [header] + body
+    ]
+    tally: Dict[str, int] = {}
+    for p in rows:
+        tally[p["state"]] = tally.get(p["state"], 0) + 1
+    lines.append(f"{len(rows)} job(s): " + ", ".join(f"{n} {s}" for s, n in sorted(tally.items())))
+    return "\n".join(lines)
 
 
 # ----------------------------------------------------------------------------- aggregation
@@ -385,17 +614,37 @@ def learned(result) -> Optional[bool]:
     return None if s is None else s >= LEARNED_SUCCESS
 
 
+def converged(result) -> Optional[bool]:
+    """The training's convergence flag (summary.json); None for runs that predate it."""
+    value = result.get("converged")
+    return None if value is None else bool(value)
+
+
+def counts(result) -> bool:
+    """Whether an agent enters Table I and the findings: it learned (evaluation success >=
+    LEARNED_SUCCESS) and its training did not end unconverged."""
+    return learned(result) is not False and converged(result) is not False
+
+
 def aggregate(results: Sequence[Mapping]) -> List[dict]:
     """One dict per cell for analysis.table: mean over seeds of each metric, '<metric>_std'
-    (sample std, only with >= 2 values), n_seeds; v_bell averages its valid seeds
-    ('v_bell_n_valid'), NaN (invalid) when none is valid."""
+    (sample std, only with >= 2 values), '<metric>_min' / '<metric>_max' (the seed spread),
+    n_seeds; v_bell averages its valid seeds ('v_bell_n_valid'), NaN (invalid) when none is.
+    The statistics are over the seeds that count (`counts`: n_converged of them) when there is
+    one, else over all seeds (table.py then shows 'n/c' in place of the values)."""
     by_cell: Dict[str, List[Mapping]] = {}
     for r in results:
         by_cell.setdefault(r["cell"], []).append(r)
     cells = []
     for cell in [c for c in arm_suite.ALL if c in by_cell]:
-        rs = by_cell[cell]
-        out = dict(arm_suite.parse_name(cell), cell=cell, n_seeds=len(rs))
+        every = by_cell[cell]
+        rs = [r for r in every if counts(r)] or every
+        out = dict(
+            arm_suite.parse_name(cell),
+            cell=cell,
+            n_seeds=len(every),
+            n_converged=sum(counts(r) for r in every),
+        )
         for m in AGG_METRICS:
             present = [r["metrics"][m] for r in rs if m in r["metrics"]]
             if not present:
@@ -404,6 +653,8 @@ def aggregate(results: Sequence[Mapping]) -> List[dict]:
             valid = values[np.isfinite(values)]
             out[m] = float(valid.mean()) if valid.size else float("nan")
             out[f"{m}_std"] = float(valid.std(ddof=1)) if valid.size >= 2 else None
+            out[f"{m}_min"] = float(valid.min()) if valid.size else float("nan")
+            out[f"{m}_max"] = float(valid.max()) if valid.size else float("nan")
             if m == "v_bell":
                 out["v_bell_n_valid"] = int(valid.size)
         cells.append(out)
@@ -566,9 +817,20 @@ RESULT_COLUMNS = (
     "u_triphasic_pairs",
     "movement_time",
     "success_rate",
+    "u_triphasic_sequence",
     "final_eval_success",
+    "final_target_success",
     "learned",
+    "counts",
+    "preset",
     "steps",
+    "total_steps",
+    "converged",
+    "converged_step",
+    "converged_wall_s",
+    "converged_cpu_s",
+    "stopped_early",
+    "cpu_s",
     "updates",
     "train_wall_s",
     "eval_s",
@@ -593,15 +855,17 @@ def _result_row(r):
     for k in AGG_METRICS:
         row[k] = r["metrics"].get(k)
     for k in (
-        "final_eval_success",
-        "steps",
-        "updates",
+        *SUMMARY_KEYS,
         "train_wall_s",
         "eval_s",
         "job_s",
         "resumed_from_step",
     ):
         row[k] = r.get(k)
+    row["counts"] = counts(r)
+    row["u_triphasic_sequence"] = " / ".join(
+        f"{k} {v}" for k, v in (r["metrics"].get("u_triphasic_sequence") or {}).items()
+    )
     return row
 
 
@@ -627,9 +891,13 @@ def write_results_csv(path, results, failures):
 
 
 def _fitts_figures(study_dir, results) -> List[str]:
-    """figures/fitts_<model>_<requirement>.png per group with >= 2 IDs; relative paths."""
+    """figures/fitts_<model>_<requirement>.png (MT against ID, one point per agent, the per-ID
+    means, the Fitts line and R_F) per model x requirement with >= table.MIN_IDS_FOR_RF IDs
+    whose agents count (`counts`); paths relative to the study directory."""
     groups: Dict[tuple, List[tuple]] = {}
     for r in results:
+        if not counts(r):
+            continue
         c = arm_suite.parse_name(r["cell"])
         mt = _float(r["metrics"].get("movement_time"))
         if math.isfinite(mt):
@@ -638,7 +906,7 @@ def _fitts_figures(study_dir, results) -> List[str]:
             )
     paths = []
     for (model, req), pts in sorted(groups.items()):
-        if len({p[0] for p in pts}) < 2:
+        if len({p[0] for p in pts}) < table.MIN_IDS_FOR_RF:
             continue
         rel = os.path.join("figures", f"fitts_{model}_{req}.png")
         try:
@@ -646,7 +914,7 @@ def _fitts_figures(study_dir, results) -> List[str]:
                 [p[0] for p in pts],
                 [p[1] for p in pts],
                 os.path.join(study_dir, rel),
-                title=f"{model}, {req}",
+                title=f"{model}, {req}: movement time against ID",
             )
             paths.append(rel)
         except Exception as e:  # noqa: BLE001 -- a figure must not lose the report
@@ -661,6 +929,33 @@ def _md_table(header, rows):
     return "\n".join(lines)
 
 
+def _spread(c, metric, digits=2):
+    """'mean±std [min, max]' over a cell's counted seeds; '-' when undefined."""
+    mean = c.get(metric)
+    if mean is None:
+        return "n/a"
+    text = _num(mean, digits)
+    if c.get(f"{metric}_std") is not None:
+        text += f"±{_num(c[f'{metric}_std'], digits)}"
+        text += f" [{_num(c.get(f'{metric}_min'), digits)}, {_num(c.get(f'{metric}_max'), digits)}]"
+    return text
+
+
+def _budget(r) -> str:
+    """'study, 1,200,000/4,000,000 steps, converged at 900,000' for the agents table."""
+    steps, total = r.get("steps"), r.get("total_steps")
+    text = f"{r.get('preset') or 'n/a'}, "
+    text += f"{steps:,}" if isinstance(steps, int) else "n/a"
+    text += f"/{total:,} steps" if isinstance(total, int) else " steps"
+    if r.get("converged_step") is not None:
+        text += f", converged at {r['converged_step']:,}"
+        if r.get("stopped_early"):
+            text += " (stopped early)"
+    elif converged(r) is False:
+        text += ", **not converged**"
+    return text
+
+
 def write_report(study_dir, results, failures) -> str:
     """report.md (+ report.csv, table.md, results.csv, figures/); returns report.md's path."""
     study_dir = os.path.abspath(study_dir)
@@ -671,53 +966,108 @@ def write_report(study_dir, results, failures) -> str:
     write_results_csv(os.path.join(study_dir, "results.csv"), results, failures)
     fitts = _fitts_figures(study_dir, results)
 
-    not_learned = [r for r in results if learned(r) is False]
+    left_out = [r for r in results if not counts(r)]
+    presets = sorted({str(r.get("preset")) for r in results if r.get("preset")})
     md = [
         "# Arm-reaching study report",
         "",
         f"Study directory `{study_dir}`; preset `{settings.get('preset')}`, overrides "
         f"`{settings.get('overrides')}`, {settings.get('rollouts')} evaluation rollouts per "
         f"agent. {len(results)} finished job(s) over {len(cells)} cell(s), {len(failures)} "
-        f"failed in the latest run. Written {time.strftime('%Y-%m-%d %H:%M:%S')}.",
+        f"failed in the latest run. Written {time.strftime('%Y-%m-%d %H:%M:%S')}."
+        + (f" Agents trained with preset(s) {', '.join(presets)}." if presets else ""),
         "",
     ]
-    if not_learned:
+    if left_out:
         md += [
-            f"**Warning: {len(not_learned)} of {len(results)} agent(s) did not learn** "
-            f"(evaluation success < {LEARNED_SUCCESS:.0%}): "
+            f"**Warning: {len(left_out)} of {len(results)} agent(s) did not converge or did "
+            f"not learn** (training not converged, or evaluation success < "
+            f"{LEARNED_SUCCESS:.0%}): "
             + ", ".join(
-                f"{r['cell']} seed {r['seed']} ({_num(success_of(r))})" for r in not_learned
+                f"{r['cell']} seed {r['seed']} (success {_num(success_of(r))}"
+                + (", not converged" if converged(r) is False else "")
+                + ")"
+                for r in left_out
             )
-            + ". Their metrics describe an agent that does not reach the target.",
+            + ". Their metrics describe an agent that does not reach the target: Table I "
+            f"shows `{table.NOT_CONVERGED}` for a cell with no other seed, `[k/n]` when k of "
+            "n seeds count.",
             "",
         ]
     md += [
         "## Table I: ours (paper)",
         "",
-        "Mean over seeds (± sample std when there are several), the paper's value in "
-        "brackets. Same table as CSV: `report.csv`; per cell and seed: `results.csv`.",
+        "One table per model, mean over the seeds that count, the paper's value in brackets; "
+        f"`{table.NOT_CONVERGED}` = no seed converged, `[k/n]` = k of n seeds count, `*` = two "
+        "or three triphasic muscle pairs, `-` = invalid (v_bell: the speed never falls under "
+        "10 % of its peak). The paper's full layout with the seed spread: `table.md`; as "
+        "CSV: `report.csv`; per cell and seed: `results.csv`.",
+        "",
+        table.to_compact_markdown(cells),
+        "## Seed spread per cell",
+        "",
+        "Mean ± sample std [min, max] over the seeds that count (over all seeds for a cell "
+        "where none does). v_bell margin: how far (m/s) the deepest dip on either side of the "
+        "peak falls under the 10 %-of-peak threshold (< 0: invalid).",
         "",
     ]
-    with open(table_md, encoding="utf-8") as f:
-        md += [f.read()]
-    md += ["## The paper's findings, checked on our cells", ""]
-    if not_learned:
+    rows = [
+        [
+            c["cell"],
+            f"{c['n_converged']}/{c['n_seeds']}",
+            _spread(c, "p_line"),
+            _spread(c, "v_bell"),
+            _spread(c, "v_bell_margin", 3),
+            _spread(c, "u_triphasic"),
+            _spread(c, "movement_time", 3),
+            _spread(c, "success_rate"),
+        ]
+        for c in cells
+    ]
+    md += [
+        _md_table(
+            (
+                "cell",
+                "count/seeds",
+                "p_line",
+                "v_bell",
+                "v_bell margin (m/s)",
+                "u_triphasic",
+                "MT (s)",
+                "success",
+            ),
+            rows,
+        )
+        if rows
+        else "(none finished)",
+        "",
+        "## The paper's findings, checked on our cells",
+        "",
+    ]
+    if left_out:
         # An agent that never reaches the target has paths and profiles, but not of a reach.
         md += [
-            "Judged on the agents that learned only (evaluation success >= "
+            "Judged on the agents that converged and learned only (evaluation success >= "
             f"{LEARNED_SUCCESS:.0%}); left out: "
-            + ", ".join(f"{r['cell']} seed {r['seed']}" for r in not_learned)
+            + ", ".join(f"{r['cell']} seed {r['seed']}" for r in left_out)
             + ".",
             "",
         ]
-    learned_cells = aggregate([r for r in results if learned(r) is not False])
+    learned_cells = aggregate([r for r in results if counts(r)])
     for item in findings(learned_cells):
         md += [f"- **{item['status']}** {item['claim']}.  ", f"  {item['evidence']}."]
     md += [""]
     if fitts:
         md += ["## Movement time vs ID", ""] + [f"![{p}]({p})" for p in fitts] + [""]
 
-    md += ["## Agents (per cell and seed)", ""]
+    md += [
+        "## Agents (per cell and seed)",
+        "",
+        "Training: preset, steps trained / budget, step at convergence. Success: evaluation "
+        "rollouts reaching the fixed target; target: the training's last greedy success on "
+        "it. u_triphasic: score (triphasic pairs) and each pair's phase sequence S / B / E.",
+        "",
+    ]
     rows = []
     for r in results:
         m, s = r["metrics"], success_of(r)
@@ -725,16 +1075,21 @@ def write_report(study_dir, results, failures) -> str:
             f"[{os.path.splitext(os.path.basename(f))[0]}]({r['cell']}/seed_{r['seed']}/{f})"
             for f in r.get("figures", [])
         )
+        sequence = m.get("u_triphasic_sequence") or {}
         rows.append(
             [
                 r["cell"],
                 r["seed"],
+                _budget(r),
                 _num(m.get("p_line")),
                 _num(m.get("v_bell")),
-                f"{_num(m.get('u_triphasic'), 0)} ({_num(m.get('u_triphasic_pairs'), 0)})",
+                _num(m.get("v_bell_margin"), 3),
+                f"{_num(m.get('u_triphasic'), 0)} ({_num(m.get('u_triphasic_pairs'), 0)}) "
+                + " / ".join(sequence.get(k, "?") for k in ("S", "B", "E")),
                 _num(m.get("movement_time"), 3),
                 _num(s),
-                {True: "yes", False: "**NOT LEARNED**", None: "n/a"}[learned(r)],
+                _num(r.get("final_target_success")),
+                "yes" if counts(r) else "**NO**",
                 fig or "-",
                 "; ".join(m.get("notes") or []) or "-",
             ]
@@ -744,12 +1099,15 @@ def write_report(study_dir, results, failures) -> str:
             (
                 "cell",
                 "seed",
+                "training",
                 "p_line",
                 "v_bell",
-                "u_triphasic (pairs)",
+                "v_bell margin",
+                "u_triphasic (pairs) S / B / E",
                 "MT (s)",
                 "success",
-                "learned",
+                "target",
+                "counts",
                 "figures",
                 "notes",
             ),
@@ -829,7 +1187,16 @@ def _define_flags():
         "number of seeds per cell (3 = seeds 0,1,2) or a comma list (0,5; a single seed: 7,)",
     )
     flags.DEFINE_string(
-        "preset", "quick", "training preset (agents/presets.py): paper, quick, tiny"
+        "preset",
+        "study",
+        "training preset (agents/presets.py): study (the default: the paper's DEP warm-up, then "
+        "a cheaper learner), paper, tiny",
+    )
+    flags.DEFINE_bool(
+        "status",
+        False,
+        "print every job's state (steps, greedy success, ETA) from --study_dir and exit; "
+        "works while a study runs or after it stopped",
     )
     flags.DEFINE_multi_string("set", [], "training config override field=value (agents.train)")
     flags.DEFINE_integer("rollouts", 1000, "evaluation rollouts per agent")
@@ -851,6 +1218,9 @@ def main(argv=None):
     """Console entry point (`arm-study`, `python -m analysis.study`)."""
 
     def body():
+        if FLAGS.status:
+            print(format_status(study_status(FLAGS.study_dir)))
+            return
         out = run_study(
             FLAGS.study_dir,
             select_cells(FLAGS.cells),

@@ -293,3 +293,114 @@ def test_numpy_actor_matches_jax_apply():
     draws = np.stack([acting.sample(mu, sigma, np.random.default_rng(i)) for i in range(400)])
     assert draws.dtype == np.float32
     np.testing.assert_allclose(draws.mean(0), mu, atol=4 * sigma.max() / math.sqrt(400) + 1e-3)
+
+
+# --- behaviour: which networks and which data the update uses ------------------------------
+# Each test pins wiring that self-consistency checks cannot see (a swapped target pass, the
+# online critic or actor where the targets belong, the replay's discount, Q in the E-step).
+
+
+def _distinct_targets(state, seed=100):
+    """Targets far from the online nets: a near-deterministic target actor (std = std_min)
+    whose mean differs from the online actor's, and an action-sensitive target critic offset
+    by +5, so scoring with the wrong network or at the wrong state changes the critic target."""
+    k_actor, k_critic = jax.random.split(jax.random.PRNGKey(seed))
+    actor = networks.init_actor(k_actor, OBS, ACT, CFG.hidden_sizes)
+    actor["std"]["b"] = jnp.full((ACT,), -50.0)
+    actor["mean"]["b"] = jnp.array([0.8, -0.8])
+    critic = networks.init_critic(k_critic, OBS, ACT, CFG.hidden_sizes)
+    critic["hidden_0"]["w"] = critic["hidden_0"]["w"].at[OBS:].multiply(10.0)
+    critic["value"]["b"] = critic["value"]["b"] + 5.0
+    return state._replace(target_actor_params=actor, target_critic_params=critic)
+
+
+def _replay_batch(seed=0):
+    """A batch sampled from a 2-step replay (gamma 0.9, not the config's 0.99) whose episodes
+    end by termination (discount 0) and by truncation (bootstrapped, gamma^k)."""
+    from agents.replay import Replay
+
+    rng = np.random.default_rng(seed)
+    replay = Replay(capacity=64, n_step=2, discount=0.9, obs_dim=OBS, act_dim=ACT, num_envs=2)
+    replay.rng = np.random.default_rng(seed)
+    for t in range(12):
+        replay.add(
+            rng.standard_normal((2, OBS)).astype(np.float32) * 2 + 1,
+            rng.uniform(-1, 1, (2, ACT)).astype(np.float32),
+            rng.standard_normal(2).astype(np.float32),
+            rng.standard_normal((2, OBS)).astype(np.float32) * 2 - 1,
+            np.array([t % 4 == 3, False]),
+            np.array([False, t % 5 == 4]),
+        )
+    batch = replay.sample(B)
+    gaps = np.abs(batch["discount"][:, None] - np.array([0.0, 0.9, 0.81]))
+    assert (gaps.min(axis=1) < 1e-6).all(), batch["discount"]
+    assert (batch["discount"] == 0).any() and (batch["discount"] > 0.85).any()
+    return batch
+
+
+def test_critic_target_is_target_critic_on_target_actor_at_next_state_with_replay_discount():
+    state = _distinct_targets(learning.init_learner(0, OBS, ACT, CFG))
+    batch = _replay_batch()
+    _, metrics = _step()(state, batch)
+    # Expected SARSA by hand: samples of the near-deterministic target actor at s' are its mean.
+    norm = (state.obs_mean, state.obs_std)
+    next_mean, next_std = networks.actor_apply(
+        state.target_actor_params, *norm, batch["next_observation"], CFG.std_min, CFG.std_max
+    )
+    np.testing.assert_allclose(next_std, CFG.std_min)
+    next_q = networks.critic_apply(
+        state.target_critic_params, *norm, batch["next_observation"], next_mean
+    )
+    returns = batch["reward"] + batch["discount"] * next_q
+    q = networks.critic_apply(state.critic_params, *norm, batch["observation"], batch["action"])
+    expected = float(jnp.mean(jnp.square(q - returns)))
+    assert float(metrics["critic_loss"]) == pytest.approx(expected, rel=1e-3)
+
+
+def test_e_step_weights_use_the_target_critics_q():
+    # A target critic whose Q varies across the sampled actions by far more than the
+    # temperature: the E-step weights are then peaked, their KL to uniform exceeds epsilon and
+    # the temperature must rise. Without Q (uniform weights) its gradient is +epsilon: it falls.
+    state = learning.init_learner(0, OBS, ACT, CFG)
+    critic = jax.tree.map(jnp.array, state.critic_params)
+    critic["value"]["w"] = critic["value"]["w"] * 300.0
+    state = state._replace(target_critic_params=critic)
+    new, _ = _step()(state, jax.tree.map(lambda x: x[0], _batches()))
+    assert float(new.duals["log_temperature"][0]) > float(state.duals["log_temperature"][0])
+
+
+def _bandit_batches(rng):
+    """One-step episodes (discount 0): reward -|a - a*(s)|^2, a*(s) = 0.6 (s_0, -s_1)."""
+    obs = rng.uniform(-1, 1, (ITERS, B, OBS)).astype(np.float32)
+    act = rng.uniform(-1, 1, (ITERS, B, ACT)).astype(np.float32)
+    return {
+        "observation": obs,
+        "action": act,
+        "reward": -np.sum((act - _bandit_best(obs)) ** 2, -1).astype(np.float32),
+        "discount": np.zeros((ITERS, B), np.float32),
+        "next_observation": rng.uniform(-1, 1, (ITERS, B, OBS)).astype(np.float32),
+    }
+
+
+def _bandit_best(obs):
+    return 0.6 * np.stack([obs[..., 0], -obs[..., 1]], -1)
+
+
+def test_learner_solves_a_contextual_bandit():
+    # ~1 s of updates. Targets are synchronised after each round so that the default trust
+    # regions (KL 1e-3 to the target, Polyak 0.005) let the policy move within the test.
+    rng = np.random.default_rng(0)
+    state = learning.init_learner(0, OBS, ACT, CFG)
+    probe = rng.uniform(-1, 1, (200, OBS)).astype(np.float32)
+
+    def error(state):
+        mean, _ = networks.actor_apply(state.actor_params, state.obs_mean, state.obs_std, probe)
+        return float(np.mean(np.sum((np.asarray(mean) - _bandit_best(probe)) ** 2, -1)))
+
+    for _ in range(80):
+        state, _ = _round()(state, _bandit_batches(rng))
+        state = state._replace(
+            target_actor_params=state.actor_params, target_critic_params=state.critic_params
+        )
+    # The best state-independent action (0) scores 0.24: the policy must use the context.
+    assert error(state) < 0.12, error(state)

@@ -8,11 +8,15 @@ import csv
 import json
 import math
 import os
+import subprocess
+import sys
+import time
 
 import pytest
 
 import arm_suite
-from analysis import study
+from agents import files
+from analysis import backends, study
 
 FAST = ["mpo.steps_before_batches=100000"]
 RUN = dict(seeds=[0], preset="tiny", overrides=FAST, rollouts=5, video=False)
@@ -144,6 +148,190 @@ def test_report_judges_findings_on_learned_agents_only(tmp_path):
     assert "baseline_pos_id3" not in findings.split("left out:")[1].split("\n", 1)[1]
 
 
+# ----------------------------------------------------------------------------- convergence, report
+def _agent(cell, seed, converged=True, success=1.0, **m):
+    r = _result(cell, seed, success_rate=success, **m)
+    r.update(
+        preset="study",
+        steps=900_000 if converged else 4_000_000,
+        total_steps=4_000_000,
+        converged=converged,
+        converged_step=800_000 if converged else None,
+        stopped_early=converged,
+        final_target_success=success,
+    )
+    return r
+
+
+def test_aggregate_counts_converged_seeds_with_spread():
+    rs = [
+        _agent("hybrid_pos_vel_id3", 0, p_line=0.9, movement_time=0.5),
+        _agent("hybrid_pos_vel_id3", 1, p_line=0.8, movement_time=0.7),
+        _agent("hybrid_pos_vel_id3", 2, converged=False, p_line=0.1, movement_time=2.9),
+        _agent("hybrid_pos_vel_id4", 0, success=0.2, p_line=0.3),  # did not learn
+        _result("hybrid_pos_vel_id5", 0, p_line=0.7, success_rate=0.9),  # predates the flag
+    ]
+    cells = {c["cell"]: c for c in study.aggregate(rs)}
+    c = cells["hybrid_pos_vel_id3"]
+    assert (c["n_seeds"], c["n_converged"]) == (3, 2)
+    assert c["p_line"] == pytest.approx(0.85) and c["movement_time"] == pytest.approx(0.6)
+    assert (c["p_line_min"], c["p_line_max"]) == (0.8, 0.9)
+    assert c["p_line_std"] == pytest.approx(0.0707, abs=1e-3)
+    assert cells["hybrid_pos_vel_id4"]["n_converged"] == 0
+    assert cells["hybrid_pos_vel_id4"]["p_line"] == pytest.approx(0.3)  # shown as n/c
+    assert cells["hybrid_pos_vel_id5"]["n_converged"] == 1
+
+
+def test_report_marks_not_converged_cells_budgets_and_spread(tmp_path):
+    rs = []
+    for k in (2, 3, 4, 5):
+        rs.append(
+            _agent(
+                f"baseline_pos_vel_id{k}",
+                0,
+                converged=k != 2,
+                p_line=0.84,
+                v_bell=0.9,
+                v_bell_margin=0.012,
+                u_triphasic=1,
+                movement_time=0.2 + 0.1 * k,
+            )
+        )
+    rs.append(_agent("baseline_pos_vel_id3", 1, p_line=0.94, v_bell=0.8, movement_time=0.5))
+    report = open(study.write_report(str(tmp_path), rs, [])).read()
+    table_i = report.split("## Table I")[1].split("## Seed spread")[0]
+    assert max(len(line) for line in table_i.splitlines() if line.startswith("|")) < 120
+    row = next(line for line in table_i.splitlines() if line.startswith("| pos_vel     | p_line"))
+    cells = [c.strip() for c in row.split("|")[3:7]]
+    assert cells[0].startswith("n/c (") and cells[1].startswith("0.89 (")
+    assert cells[2].startswith("0.84 (")
+    assert "did not converge" in report and "baseline_pos_vel_id2 seed 0" in report
+    spread = report.split("## Seed spread per cell")[1].split("## ")[0]
+    assert "| baseline_pos_vel_id3 | 2/2 | 0.89±0.07 [0.84, 0.94] |" in spread
+    assert "| baseline_pos_vel_id2 | 0/1 |" in spread
+    agents = report.split("## Agents")[1].split("## ")[0]
+    assert "study, 4,000,000/4,000,000 steps, **not converged**" in agents
+    assert "study, 900,000/4,000,000 steps, converged at 800,000 (stopped early)" in agents
+    # the study-level Fitts figure over the three converged IDs
+    assert (tmp_path / "figures" / "fitts_baseline_pos_vel.png").exists()
+    assert "R_F for baseline, pos_vel over IDs [3, 4, 5] only (not converged: IDs [2])." in report
+
+
+def _fake_job(root, cell, steps, total=1000, age=5.0, phase="training", rate=50.0, log=()):
+    from agents import train
+
+    workdir = study.job_dir(root, cell, 0)
+    os.makedirs(workdir)
+    train.resolve_run(workdir, env=cell, seed=0, preset="tiny", overrides=[f"total_steps={total}"])
+    if log:
+        with open(os.path.join(workdir, "log.csv"), "w") as f:
+            f.write("step,eval_success,target_success\n")
+            f.writelines(f"{s},{e},{t}\n" for s, e, t in log)
+    if phase is not None:
+        files.write_json_atomic(
+            os.path.join(workdir, backends.PROGRESS_FILE),
+            dict(
+                phase=phase,
+                steps=steps,
+                total_steps=total,
+                steps_per_s=rate,
+                updated=time.time() - age,
+            ),
+        )
+    return workdir
+
+
+def test_job_progress_status_view_and_progress_lines(tmp_path, capsys):
+    running = _fake_job(tmp_path, "baseline_pos_id2", 600, log=[(500, 0.45, 0.6)])
+    _fake_job(tmp_path, "baseline_pos_id3", 300, age=3600.0)  # its process is gone
+    _fake_job(tmp_path, "baseline_pos_id4", None, phase="evaluating")
+    failed = _fake_job(tmp_path, "baseline_pos_id5", None, phase=None)
+    finished = _fake_job(tmp_path, "hybrid_pos_id2", 1000, phase=None)
+    files.write_json_atomic(
+        os.path.join(finished, "summary.json"),
+        dict(
+            env="hybrid_pos_id2",
+            seed=0,
+            steps=400,
+            converged=True,
+            converged_step=300,
+            stopped_early=True,
+        ),
+    )
+    os.makedirs(os.path.join(finished, "evaluation"))
+    files.write_json_atomic(
+        os.path.join(finished, "evaluation", "metrics.json"), dict(success_rate=1.0)
+    )
+    assert study.is_finished(finished)  # stopped early after convergence: finished
+    files.write_json_atomic(
+        tmp_path / "failures.json",
+        [dict(cell="baseline_pos_id5", seed=0, attempts=3, error="Trace\nRuntimeError: boom")],
+    )
+
+    p = study.job_progress(running)
+    assert (p["state"], p["steps"], p["total_steps"]) == ("training", 600, 1000)
+    assert p["eta_s"] == pytest.approx(8.0) and p["eval_success"] == 0.45
+    line = study.progress_line("baseline_pos_id2/seed_0", p)
+    assert line == (
+        "baseline_pos_id2/seed_0: training, step 600/1,000 (60 %), greedy success 0.45 "
+        "(target 0.60) at step 500, 50 steps/s, ETA 0m08s"
+    )
+    states = {(r["cell"], r["state"], r["note"]) for r in study.study_status(tmp_path)}
+    assert states == {
+        ("baseline_pos_id2", "training", ""),
+        ("baseline_pos_id3", "interrupted", ""),
+        ("baseline_pos_id4", "evaluating", ""),
+        ("baseline_pos_id5", "failed", "RuntimeError: boom"),
+        ("hybrid_pos_id2", "finished", "success 1.00, converged at step 300"),
+    }
+    text = study.format_status(study.study_status(tmp_path))
+    assert max(len(line) for line in text.splitlines()) < 120
+    assert text.splitlines()[-1] == (
+        "5 job(s): 1 evaluating, 1 failed, 1 finished, 1 interrupted, 1 training"
+    )
+
+    reporter = study._ProgressReporter(0.05)
+    reporter.add(backends.Job("baseline_pos_id2", 0, running, "tiny"))
+    time.sleep(0.3)
+    reporter.stop()
+    out = capsys.readouterr().out
+    assert "progress baseline_pos_id2/seed_0: training, step 600/1,000 (60 %)" in out
+
+
+def test_progress_writer_rate_limits_and_counts_steps(tmp_path):
+    class Trainer:
+        steps = 100
+        config = type("C", (), {"total_steps": 1000})
+
+    hook = backends.progress_writer(str(tmp_path), every=3600)
+    trainer = Trainer()
+    hook(trainer)  # the first call writes
+    first = json.load(open(tmp_path / backends.PROGRESS_FILE))
+    assert (first["steps"], first["total_steps"], first["steps_per_s"]) == (100, 1000, None)
+    trainer.steps = 200
+    hook(trainer)  # within the hour: no write
+    assert json.load(open(tmp_path / backends.PROGRESS_FILE))["steps"] == 100
+    hook = backends.progress_writer(str(tmp_path), every=0)
+    hook(trainer)
+    trainer.steps = 300
+    hook(trainer)
+    second = json.load(open(tmp_path / backends.PROGRESS_FILE))
+    assert second["steps"] == 300 and second["steps_per_s"] > 0
+
+
+def test_status_cli_prints_the_jobs(tmp_path):
+    _fake_job(tmp_path, "baseline_pos_id2", 600, log=[(500, 0.45, 0.6)])
+    out = subprocess.run(
+        [sys.executable, "-m", "analysis.study", f"--study_dir={tmp_path}", "--status"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert out.returncode == 0, out.stderr
+    assert "baseline_pos_id2/seed_0  training  600/1,000" in out.stdout
+    assert out.stdout.strip().splitlines()[-1] == "1 job(s): 1 training"
+
+
 # ----------------------------------------------------------------------------- resume, faults
 class _Killed(Exception):
     pass
@@ -185,7 +373,7 @@ def test_resume_skip_retry_and_failure_report(tmp_path):
     assert json.load(open(tmp_path / "failures.json")) == out["failures"]
     assert [r["cell"] for r in out["results"]] == [done]
     report = (tmp_path / "report.md").read_text()
-    assert "InjectedFailure" in report and "NOT LEARNED" in report
+    assert "InjectedFailure" in report and "did not converge or did not learn" in report
     assert "(a) pos-only" in report and "Compute per cell" in report
     with open(tmp_path / "results.csv") as f:
         rows = {r["cell"]: r for r in csv.DictReader(f)}
@@ -208,7 +396,7 @@ def test_resume_skip_retry_and_failure_report(tmp_path):
 
     # the study directory keeps its settings
     with pytest.raises(ValueError, match="preset"):
-        study.run_study(tmp_path, [done], **dict(RUN, preset="quick"))
+        study.run_study(tmp_path, [done], **dict(RUN, preset="paper"))
     with pytest.raises(ValueError, match="overrides"):
         study.run_study(tmp_path, [done], **dict(RUN, overrides=[]))
 
