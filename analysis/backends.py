@@ -20,12 +20,15 @@ MUJOCO_GL=egl before the first dm_control import.
 
 import dataclasses
 import os
+import signal
+import socket
 import sys
+import threading
 import time
 import traceback
 from typing import Optional, Tuple
 
-from agents.files import write_json_atomic
+from agents.files import WorkdirLock, write_json_atomic
 
 TRACEBACK_LINES = 12
 """How many last lines of a failed job's traceback are kept in failures.json / the report."""
@@ -53,6 +56,8 @@ class Job:
     video: bool = True
     attempt: int = 0
     fail_attempts: int = 0
+    # (host, pid) of the study driver: a job on the same host stops when the driver dies.
+    driver: Optional[Tuple[str, int]] = None
 
     @property
     def name(self):
@@ -158,10 +163,16 @@ def run_job(job: Job) -> dict:
             f"(fails while attempt < {job.fail_attempts})"
         )
     os.environ.setdefault("MUJOCO_GL", "egl")  # before the first dm_control import
-    from agents.train import train
+    # Held over training and evaluation (train takes it again, re-entrantly): a rerun of the
+    # study never works beside a job process that outlived its driver.
+    with WorkdirLock(job.workdir):
+        return _run_job_locked(job, start)
+
+
+def _run_job_locked(job, start):
+    from agents.train import TrainingStopped, stop_requested, train
     from analysis.evaluate import evaluate_workdir
 
-    os.makedirs(job.workdir, exist_ok=True)
     resumed_from = checkpoint_step(job.workdir)
     t0 = time.perf_counter()
     summary = train(
@@ -174,6 +185,8 @@ def run_job(job: Job) -> dict:
         on_iteration=progress_writer(job.workdir),
     )
     t1 = time.perf_counter()
+    if stop_requested() is not None:  # the driver is stopping: no evaluation to cut short
+        raise TrainingStopped(f"{job.name}: stopped before evaluation", stop_requested())
     write_progress(job.workdir, phase="evaluating")
     metrics = evaluate_workdir(
         job.workdir,
@@ -249,9 +262,81 @@ def run_job_captured(job: Job) -> Outcome:
 
 
 # --------------------------------------------------------------------------- local processes
-def _local_child(conn, job):
+# Each local job is one single-threaded process (XLA's CPU client and BLAS), one per core by
+# default: N such jobs train more per second in total than N-threaded jobs one after the other.
+# Values the user has set in the driver's environment are kept.
+JOB_THREAD_ENV = {
+    "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1",
+    "OMP_NUM_THREADS": "1",
+    "OPENBLAS_NUM_THREADS": "1",
+    "MKL_NUM_THREADS": "1",
+}
+STOP_GRACE_S = 120.0
+"""Seconds a stopping job gets to write its checkpoint (a paper-preset one is ~420 MB)."""
+
+_PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent(parent_pid):
+    """SIGTERM this process when `parent_pid` (its parent) dies, even by SIGKILL: Linux's
+    parent-death signal, and a polling thread elsewhere (and for the fork-to-prctl race)."""
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+    except (OSError, AttributeError):
+        pass
+    watch_driver((socket.gethostname(), parent_pid), lambda: os.getppid() != parent_pid)
+
+
+def watch_driver(driver, gone=None, interval=1.0, on_death=None):
+    """Starts a daemon thread that calls `on_death` (default: SIGTERM to this process, a clean
+    stop) once the driver `(host, pid)` is gone. Only a driver on this host can be watched;
+    `gone` overrides the test (callable() -> bool). Returns the thread or None."""
+    host, pid = driver
+    if gone is None:
+        if host != socket.gethostname():
+            return None
+        gone = lambda: not _pid_alive(pid)  # noqa: E731
+    if on_death is None:
+        on_death = lambda: os.kill(os.getpid(), signal.SIGTERM)  # noqa: E731
+
+    def loop():
+        while not gone():
+            time.sleep(interval)
+        on_death()
+
+    thread = threading.Thread(target=loop, name="driver-watch", daemon=True)
+    thread.start()
+    return thread
+
+
+def _pid_alive(pid):
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    try:  # a zombie (dead, not yet reaped) counts as gone
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return True
+
+
+def _local_child(conn, job, parent_pid=None):
     """Entry point of a spawned job process: runs the job, sends its Outcome back."""
     os.environ.setdefault("MUJOCO_GL", "egl")
+    # Own process group: a terminal's Ctrl-C reaches the driver only, which then stops the jobs
+    # (SIGTERM) and waits for their checkpoints.
+    os.setpgrp()
+    if parent_pid is not None:
+        _die_with_parent(parent_pid)
+    from agents.train import install_stop_handlers
+
+    install_stop_handlers()
     outcome = run_job_captured(job)
     conn.send(outcome)
     conn.close()
@@ -260,14 +345,16 @@ def _local_child(conn, job):
 class LocalBackend:
     """Each job in its own spawned process, at most `concurrency` at once."""
 
-    def __init__(self, concurrency):
+    def __init__(self, concurrency, single_threaded=True):
         import multiprocessing
 
         if int(concurrency) < 1:
             raise ValueError(f"concurrency must be >= 1, got {concurrency!r}")
         self.concurrency = int(concurrency)
+        self.single_threaded = bool(single_threaded)
         self._ctx = multiprocessing.get_context("spawn")
         self._running = {}  # receiving connection -> (process, job)
+        self._restore_sigterm = _sigterm_as_interrupt()
 
     def has_capacity(self):
         return len(self._running) < self.concurrency
@@ -278,9 +365,15 @@ class LocalBackend:
     def submit(self, job):
         receive, send = self._ctx.Pipe(duplex=False)
         process = self._ctx.Process(
-            target=_local_child, args=(send, job), name=f"arm-study {job.name}", daemon=False
+            target=_local_child,
+            args=(send, job, os.getpid()),
+            name=f"arm-study {job.name}",
+            daemon=False,
         )
-        process.start()
+        # spawn copies os.environ at start(); the thread settings must be there before the
+        # child's first import of numpy (BLAS) and JAX (XLA).
+        with _environment(job_thread_env() if self.single_threaded else {}):
+            process.start()
         send.close()  # the child holds the only writer: its death reads as EOF here
         self._running[receive] = (process, job)
 
@@ -310,16 +403,63 @@ class LocalBackend:
         return job, outcome
 
     def close(self):
-        """Stops jobs still running (their checkpoints let a rerun resume them)."""
+        """Stops jobs still running: SIGTERM, i.e. a checkpoint of the step each reached (a
+        rerun resumes them there), SIGKILL after STOP_GRACE_S."""
         for receive, (process, _) in list(self._running.items()):
             process.terminate()
+        deadline = time.monotonic() + STOP_GRACE_S
         for receive, (process, _) in list(self._running.items()):
-            process.join(10)
+            process.join(max(0.0, deadline - time.monotonic()))
             if process.is_alive():
                 process.kill()
                 process.join()
             receive.close()
         self._running.clear()
+        self._restore_sigterm()
+
+
+def job_thread_env(environ=None):
+    """JOB_THREAD_ENV less what `environ` (default os.environ) already sets."""
+    environ = os.environ if environ is None else environ
+    out = {k: v for k, v in JOB_THREAD_ENV.items() if k not in environ}
+    if "XLA_FLAGS" in environ and "xla_cpu_multi_thread_eigen" not in environ["XLA_FLAGS"]:
+        out["XLA_FLAGS"] = f"{environ['XLA_FLAGS']} {JOB_THREAD_ENV['XLA_FLAGS']}"
+    return out
+
+
+class _environment:
+    """Sets environment variables for the `with` block, then restores them."""
+
+    def __init__(self, values):
+        self.values = values
+
+    def __enter__(self):
+        self._saved = {k: os.environ.get(k) for k in self.values}
+        os.environ.update(self.values)
+
+    def __exit__(self, *exc):
+        for k, v in self._saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def _sigterm_as_interrupt():
+    """Makes SIGTERM of the driver raise KeyboardInterrupt, so the study's cleanup (stopping
+    the jobs) runs as for Ctrl-C; returns the function that restores the old handler. A no-op
+    outside the main thread or where SIGTERM already has a handler."""
+    if threading.current_thread() is not threading.main_thread():
+        return lambda: None
+    previous = signal.getsignal(signal.SIGTERM)
+    if previous is not signal.SIG_DFL:
+        return lambda: None
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    signal.signal(signal.SIGTERM, interrupt)
+    return lambda: signal.signal(signal.SIGTERM, previous)
 
 
 # --------------------------------------------------------------------------- Ray
@@ -349,8 +489,9 @@ class RayBackend:
                 runtime_env={"env_vars": {"MUJOCO_GL": "egl"}},
                 log_to_driver=False,
             )
-        self._task = ray.remote(num_cpus=num_cpus, max_calls=1, max_retries=0)(run_job_captured)
+        self._task = ray.remote(num_cpus=num_cpus, max_calls=1, max_retries=0)(_ray_job)
         self._running = {}  # ObjectRef -> job
+        self._restore_sigterm = _sigterm_as_interrupt()
 
     def has_capacity(self):
         return True  # Ray queues tasks until the cluster has the CPUs
@@ -359,6 +500,7 @@ class RayBackend:
         return bool(self._running)
 
     def submit(self, job):
+        job = dataclasses.replace(job, driver=(socket.gethostname(), os.getpid()))
         self._running[self._task.remote(job)] = job
 
     def next_done(self):
@@ -376,6 +518,15 @@ class RayBackend:
         self._running.clear()
         if self._owns:
             self._ray.shutdown()
+        self._restore_sigterm()
+
+
+def _ray_job(job):
+    """A Ray task: the job, ended when its driver dies. Ray cancels a dead driver's tasks
+    itself only once it notices; the watch ends a same-host task within a second."""
+    if job.driver is not None:
+        watch_driver(job.driver, on_death=lambda: os.kill(os.getpid(), signal.SIGKILL))
+    return run_job_captured(job)
 
 
 BACKENDS = ("local", "ray")

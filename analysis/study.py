@@ -264,9 +264,10 @@ def run_study(
     Args:
       cells: list of names or comma-separated patterns (see select_cells); None = all 48.
       seeds: list of seeds.  preset, overrides: training (agents.train).  rollouts, video:
-        evaluation.  backend: 'local' (concurrency processes, default cores // 2) or 'ray'
-        (ray_address '' = a local instance; ray_num_cpus per task).  retries: extra attempts of
-        a failed job.  inject_failures: test hook {cell pattern: attempts that fail}.
+        evaluation.  backend: 'local' (concurrency single-threaded processes, default one per
+        core) or 'ray' (ray_address '' = a local instance; ray_num_cpus per task).  retries:
+        extra attempts of a failed job.  inject_failures: test hook {cell pattern: attempts
+        that fail}.
 
     Returns:
       dict(report (path), results (finished jobs in the study dir), failures (this run's),
@@ -288,7 +289,7 @@ def run_study(
         raise ValueError(f"rollouts must be >= 1, got {rollouts!r}")
     apply_overrides(get_preset(preset), overrides)  # a bad preset / --set fails here, not 48x
     if concurrency is None:
-        concurrency = max(1, (os.cpu_count() or 2) // 2)
+        concurrency = os.cpu_count() or 1  # single-threaded jobs: one per core
     study_dir = os.path.abspath(study_dir)
     check_study_settings(
         study_dir,
@@ -1202,7 +1203,9 @@ def _define_flags():
     flags.DEFINE_integer("rollouts", 1000, "evaluation rollouts per agent")
     flags.DEFINE_string("study_dir", "runs/study", "directory of the study (jobs and report)")
     flags.DEFINE_enum("backend", "local", list(backends.BACKENDS), "where jobs run")
-    flags.DEFINE_integer("concurrency", None, "local backend: jobs at once (default cores // 2)")
+    flags.DEFINE_integer(
+        "concurrency", None, "local backend: single-threaded jobs at once (default: one per core)"
+    )
     flags.DEFINE_string(
         "ray_address",
         "",

@@ -1,4 +1,5 @@
-"""The study runner: cell selection, resume, retries and failure reports, the Ray backend.
+"""The study runner: cell selection, resume, retries and failure reports, the Ray backend,
+jobs that end with a killed driver.
 
 Jobs use the 'tiny' preset with no learner updates (FAST: DEP acts for the whole 1000-step
 budget, so no jit compile) and 5 evaluation rollouts without video: each takes seconds.
@@ -8,13 +9,17 @@ import csv
 import json
 import math
 import os
+import signal
+import socket
 import subprocess
 import sys
+import threading
 import time
 
 import pytest
 
 import arm_suite
+from agents import checkpoint as ckpt
 from agents import files
 from analysis import backends, study
 
@@ -416,3 +421,100 @@ def test_ray_backend_runs_two_cells(tmp_path):
     for cell in cells:
         assert study.is_finished(study.job_dir(tmp_path, cell, 0))
     assert os.path.exists(out["report"])
+
+
+# ----------------------------------------------------------------------------- driver kills
+
+DRIVER_CELL = "baseline_pos_id2"
+
+
+def _wait_for(predicate, timeout, what):
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        if predicate():
+            return
+        time.sleep(0.2)
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+
+def test_watch_driver_notices_a_dead_driver_including_a_zombie():
+    sleeper = subprocess.Popen(["sleep", "60"])
+    fired = threading.Event()
+    try:
+        backends.watch_driver(
+            (socket.gethostname(), sleeper.pid), interval=0.05, on_death=fired.set
+        )
+        assert not fired.wait(0.3)
+        sleeper.kill()  # not reaped yet: a zombie until wait()
+        assert fired.wait(5)
+    finally:
+        sleeper.kill()
+        sleeper.wait()
+    assert backends.watch_driver(("another-host", 1), on_death=fired.set) is None
+
+
+def test_job_thread_env_keeps_user_settings():
+    assert backends.job_thread_env({}) == backends.JOB_THREAD_ENV
+    env = backends.job_thread_env({"OMP_NUM_THREADS": "4", "XLA_FLAGS": "--xla_dump_to=/tmp/x"})
+    assert "OMP_NUM_THREADS" not in env
+    assert env["XLA_FLAGS"].startswith("--xla_dump_to=/tmp/x ")
+    assert "--xla_cpu_multi_thread_eigen=false" in env["XLA_FLAGS"]
+    assert "XLA_FLAGS" not in backends.job_thread_env(
+        {"XLA_FLAGS": "--xla_cpu_multi_thread_eigen=true"}
+    )
+
+
+@pytest.mark.parametrize("how", [signal.SIGKILL, signal.SIGTERM])
+def test_killed_study_driver_leaves_no_job_process(tmp_path, how):
+    """SIGKILL or SIGTERM of the study driver ends its job process, which stops by a checkpoint
+    of the step it reached and frees its workdir (issue 12)."""
+    study_dir = str(tmp_path / "study")
+    workdir = os.path.join(study_dir, DRIVER_CELL, "seed_0")
+    cmd = [
+        sys.executable,
+        "-m",
+        "analysis.study",
+        f"--cells={DRIVER_CELL}",
+        "--seeds=1",
+        "--preset=tiny",
+        "--set=total_steps=1000000",
+        "--set=eval_every=1000000",
+        "--set=checkpoint_every=1000000",
+        "--set=mpo.steps_before_batches=100000000",  # DEP only: no jit compile
+        "--rollouts=2",
+        "--novideo",
+        "--concurrency=1",
+        "--retries=0",
+        f"--study_dir={study_dir}",
+    ]
+    env = {k: v for k, v in os.environ.items() if k not in backends.JOB_THREAD_ENV}
+    driver = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
+    job_pid = None
+    try:
+        _wait_for(
+            lambda: os.path.exists(os.path.join(workdir, "config.json")), 300, "the job to train"
+        )
+        job_pid = files.read_lock_holder(workdir)
+        assert job_pid is not None and job_pid != driver.pid and backends._pid_alive(job_pid)
+        with open(f"/proc/{job_pid}/environ", "rb") as f:  # one single-threaded job per core
+            job_env = dict(item.split(b"=", 1) for item in f.read().split(b"\0") if b"=" in item)
+        assert job_env[b"OMP_NUM_THREADS"] == b"1"
+        assert b"--xla_cpu_multi_thread_eigen=false" in job_env[b"XLA_FLAGS"]
+        time.sleep(1)
+        driver.send_signal(how)
+        driver.wait(timeout=180)
+        _wait_for(lambda: not backends._pid_alive(job_pid), 180, f"job process {job_pid} to end")
+    finally:
+        if driver.poll() is None:
+            driver.kill()
+            driver.wait()
+        if job_pid is not None and backends._pid_alive(job_pid):
+            os.kill(job_pid, signal.SIGKILL)
+    # The job stopped cleanly, by a checkpoint of the step it reached ...
+    _, meta = ckpt.load(ckpt.latest(os.path.join(workdir, "checkpoints")))
+    assert meta["steps"] > 0
+    # ... and nothing holds its workdir: a rerun can resume it.
+    with files.WorkdirLock(workdir):
+        pass
+    if how == signal.SIGTERM:
+        assert driver.returncode != 0
