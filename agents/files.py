@@ -16,6 +16,14 @@ import shutil
 
 TMP_SUFFIX = ".tmp"
 LOCK_FILE = ".lock"
+# The fixed temporary names of earlier versions, which a kill could leave in a run directory.
+LEGACY_TEMPORARIES = (
+    "LATEST.tmp",
+    "log.csv.tmp",
+    "config.json.tmp",
+    "summary.json.tmp",
+    "policy.npz.tmp.npz",
+)
 
 
 def temp_path(path, suffix=TMP_SUFFIX):
@@ -85,7 +93,8 @@ def remove_temporaries(directory):
         if not stem.endswith(TMP_SUFFIX):
             continue
         parts = stem[: -len(TMP_SUFFIX)].rsplit(".", 2)
-        if len(parts) == 3 and parts[1].isdigit() and len(parts[2]) == 8:
+        unique = len(parts) == 3 and parts[1].isdigit() and len(parts[2]) == 8
+        if unique or name in LEGACY_TEMPORARIES:
             _remove_quietly(os.path.join(directory, name))
             removed.append(name)
     return sorted(removed)
