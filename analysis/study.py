@@ -1,8 +1,12 @@
 r"""The factorial study: cells x seeds, each trained then evaluated, and one report.
 
-  python -m analysis.study --cells 'baseline_pos_id*' --seeds 1          # 4 cells, quick preset
+  python -m analysis.study --cells 'baseline_pos_id*' --seeds 1          # 4 cells, study preset
   python -m analysis.study --cells 'hybrid_*' --seeds 3 --preset paper --backend ray \
       --ray_address auto --study_dir /shared/study
+  python -m analysis.study --study_dir runs/study --status   # every job's state, any time
+
+While jobs run, the driver prints one progress line per running job every minute (step,
+greedy success, ETA; from each job's progress.json and log.csv).
 
 `--study_dir` holds `<cell>/seed_<s>/` (one agents.train workdir each, with its
 `evaluation/metrics.json`, `job.json` and `job.log`), `study.json` (the study's settings),
