@@ -4,13 +4,18 @@
   env = arm_suite.load('hybrid_pos_vel_acc_id5', seed=0)
 
 The arm is also a composer entity for other scenes and tasks (`arm_suite.arm.Arm`; README,
-"The arm in another composer task"). Importing this package sets up no rendering and parses no
-flags.
+"The arm in another composer task"). Importing this package parses no flags; on a machine
+without a display and without a MUJOCO_GL of the user's, it selects offscreen GL (EGL, else
+OSMesa) before dm_control is first imported, so no GLFW error is printed.
 """
 
 import re
 
-import numpy as np
+from arm_suite import render as _render
+
+_render.ensure_headless_gl()  # before any dm_control import below: dm_control fixes GL at import
+
+import numpy as np  # noqa: E402
 
 from arm_suite.arm import Arm, ArmObservables, MUSCLES, JOINTS
 from arm_suite.environment import Environment

@@ -327,3 +327,17 @@ render.write_video(frames, r"{tmp_path}/roll.gif")
 '''
     subprocess.run([sys.executable, "-c", code], check=True, env=dict(os.environ, MUJOCO_GL="egl"))
     assert (tmp_path / "roll.gif").stat().st_size > 1000
+
+
+def test_import_arm_suite_headless_prints_no_glfw_error():
+    import subprocess
+    import sys
+
+    code = "import os, arm_suite\nprint(os.environ['MUJOCO_GL'])\n"
+    env = {
+        k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "DISPLAY", "WAYLAND_DISPLAY")
+    }
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert "GLFW" not in out.stderr and out.stdout.split() == ["egl"]
+    # (A user's explicit MUJOCO_GL winning is tested on render.ensure_headless_gl itself.)
