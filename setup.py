@@ -1,4 +1,5 @@
-"""Install the arm-reaching study: arm_suite (dm_control domain), agents (JAX MPO + DEP), analysis."""
+"""Install the arm-reaching study: arm_suite (dm_control domain), agents (JAX MPO + DEP), analysis
+(metrics, table, report), study (the study runner)."""
 
 import setuptools
 
@@ -9,7 +10,7 @@ setuptools.setup(
         "Which RL training choices make a 2-joint 6-muscle MuJoCo arm reach like a "
         "human: dm_control domain, JAX MPO+DEP learner, metrics and study runner."
     ),
-    packages=setuptools.find_packages(include=["arm_suite*", "agents*", "analysis*"]),
+    packages=setuptools.find_packages(include=["arm_suite*", "agents*", "analysis*", "study*"]),
     package_data={"analysis": ["data/*.csv"]},
     python_requires=">=3.10",
     install_requires=[
@@ -34,7 +35,7 @@ setuptools.setup(
         "console_scripts": [
             "arm-train=agents.train:main",
             "arm-evaluate=analysis.evaluate:main",
-            "arm-study=analysis.study:main",
+            "arm-study=study.run:main",
         ],
     },
 )

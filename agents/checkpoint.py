@@ -62,10 +62,8 @@ def _write_npz(path, arrays):
 
 
 def _write_json(path, data):
-    with open(path, "x") as f:
-        json.dump(data, f, indent=1)
-        f.flush()
-        os.fsync(f.fileno())
+    # A function of its own: tests/test_kill_safety.py kills a save at this point.
+    files.write_json_atomic(path, data)
 
 
 def _steps(directory):

@@ -1,4 +1,4 @@
-"""The shared shape of the absl entry points (agents.train, analysis.evaluate, analysis.study)."""
+"""The shared shape of the absl entry points (agents.train, analysis.evaluate, study.run)."""
 
 import sys
 

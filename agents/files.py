@@ -10,9 +10,11 @@ temporary name is unique to its writer (pid + random suffix), so two writers nev
 import errno
 import fcntl
 import json
+import math
 import os
 import secrets
 import shutil
+from collections.abc import Mapping
 
 TMP_SUFFIX = ".tmp"
 LOCK_FILE = ".lock"
@@ -66,8 +68,36 @@ def write_text_atomic(path, text):
 
 
 def write_json_atomic(path, data, **dump_kwargs):
-    """`json.dumps(data, indent=1, **dump_kwargs)` written with `write_text_atomic`."""
+    """`json.dumps(data, indent=1, **dump_kwargs)` written with `write_text_atomic`: the one
+    atomic JSON writer of the project."""
     write_text_atomic(path, json.dumps(data, indent=1, **dump_kwargs))
+
+
+def to_json_types(value, nonfinite_as_none=False):
+    """A copy of `value` that json can write: mappings (keys as str), lists and tuples
+    recursively, numpy arrays and scalars as Python values. With `nonfinite_as_none`, NaN and
+    inf become None, for strict JSON (`allow_nan=False`) that other languages can read."""
+    if isinstance(value, Mapping):
+        return {str(k): to_json_types(v, nonfinite_as_none) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [to_json_types(v, nonfinite_as_none) for v in value]
+    if hasattr(value, "tolist"):  # numpy (and JAX) arrays and scalars
+        value = value.tolist()
+        if isinstance(value, list):
+            return to_json_types(value, nonfinite_as_none)
+    if nonfinite_as_none and isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def read_json(path):
+    """The JSON data in `path`, or None when it is missing or unreadable (a run file that a
+    reader can do without: its writer rewrites it)."""
+    try:
+        with open(path) as f:
+            return json.load(f)
+    except (OSError, ValueError):
+        return None
 
 
 def _remove_quietly(path):

@@ -2,7 +2,8 @@
 
 `Trainer` owns every piece of a run's state and advances it one lockstep iteration (W env
 steps) at a time; `agents.train` decides when to evaluate, log and checkpoint. Acting runs in
-numpy (a jitted single-state call costs 10x an env step); learning is one jitted
+numpy (measured: a jitted single-state actor call costs 56-61 us, about one env step of
+60-62 us); learning is one jitted
 `lax.scan` round per update.
 """
 

@@ -36,9 +36,8 @@ muscle_patterns.png, table.md and table.csv (this cell in the paper's layout), r
 import json
 import math
 import os
-import sys
 import warnings
-from typing import Dict, List, Mapping, Sequence, Tuple
+from typing import Dict, List, Sequence, Tuple
 
 # MUJOCO_GL must be set before dm_control is first imported (arm_suite imports it).
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -46,7 +45,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np  # noqa: E402
 
 import arm_suite  # noqa: E402
-from agents.files import write_json_atomic  # noqa: E402
+from agents.files import to_json_types, write_json_atomic  # noqa: E402
 from analysis import figures, metrics, preprocessing, table  # noqa: E402
 from analysis import rollouts as rollouts_lib  # noqa: E402
 
@@ -55,7 +54,6 @@ __all__ = [
     "evaluate_workdir",
     "evaluate_rollouts",
     "load_metrics",
-    "fitts_from_cells",
     "main",
     "EVALUATION_DIR",
     "NUMERIC_KEYS",
@@ -75,25 +73,13 @@ NUMERIC_KEYS = (
 """Top-level metrics.json keys that are numbers; `load_metrics` turns their nulls into NaN."""
 
 
+def _strict_json(value):
+    # metrics.json and the CLI's line stay strict JSON: an invalid metric (NaN) is null.
+    return to_json_types(value, nonfinite_as_none=True)
+
+
 class EvaluationWarning(UserWarning):
     """Warned for degenerate evaluations (no success, identical rollouts, a single rollout)."""
-
-
-def _finite_or_none(value):
-    """JSON-safe copy: NaN/inf -> None, numpy scalars and arrays -> Python."""
-    if isinstance(value, Mapping):
-        return {str(k): _finite_or_none(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_finite_or_none(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _finite_or_none(value.tolist())
-    if isinstance(value, (bool, np.bool_)):
-        return bool(value)
-    if isinstance(value, (int, np.integer)):
-        return int(value)
-    if isinstance(value, (float, np.floating)):
-        return float(value) if math.isfinite(value) else None
-    return value
 
 
 def load_metrics(path) -> Dict:
@@ -481,42 +467,8 @@ def evaluate_workdir(
         files=files,
     )
     files["metrics"] = os.path.join(out_dir, "metrics.json")
-    write_json_atomic(files["metrics"], _finite_or_none(record), allow_nan=False)
+    write_json_atomic(files["metrics"], _strict_json(record), allow_nan=False)
     return record
-
-
-def fitts_from_cells(cell_metrics: Sequence[Mapping]) -> Dict[Tuple[str, str], Dict]:
-    """R_F and the Fitts line per (model, requirement) from per-cell metrics dicts.
-
-    Args:
-      cell_metrics: dicts with 'model', 'requirement', 'index_of_difficulty' and
-        'movement_time' (s; None / NaN = undefined and skipped), e.g. `evaluate_workdir`
-        results or `load_metrics` of their metrics.json.  Several dicts for one ID (e.g. one per
-        seed) each count as a point.
-
-    Returns:
-      {(model, requirement): {'R_F': r, 'a': intercept s, 'b': slope s/bit,
-      'ids': [...], 'movement_times': [...]}} over the points with a finite movement time.
-      R_F needs 3 points and the fit 2 (`metrics.fitts_correlation` / `fitts_fit`), otherwise
-      NaN with a MetricWarning.
-    """
-    groups: Dict[Tuple[str, str], List[Tuple[float, float]]] = {}
-    for cell in cell_metrics:
-        key = (cell["model"], cell["requirement"])
-        mt = cell.get("movement_time")
-        points = groups.setdefault(key, [])
-        if mt is None or not math.isfinite(float(mt)):
-            continue
-        points.append((float(cell["index_of_difficulty"]), float(mt)))
-    out = {}
-    for key, points in groups.items():
-        points.sort()
-        ids = [p[0] for p in points]
-        mts = [p[1] for p in points]
-        r = metrics.fitts_correlation(ids, mts)
-        a, b = metrics.fitts_fit(ids, mts)
-        out[key] = {"R_F": r, "a": a, "b": b, "ids": ids, "movement_times": mts}
-    return out
 
 
 def _define_flags():
@@ -569,7 +521,7 @@ def main(argv=None):
         )
         print(
             json.dumps(
-                _finite_or_none(
+                _strict_json(
                     {
                         k: record[k]
                         for k in (

@@ -7,7 +7,8 @@
 ``collect_rollouts`` runs ``batch_size`` flat-observation environments (``evaluation=True``: every
 episode reaches for ``arm_suite.EVALUATION_TARGET`` from ``arm_suite.START_HAND``) in lockstep
 and calls the policy once per control step on the stacked observations of the rollouts still
-running; an environment whose rollout ends starts the next pending rollout at once.
+running; an environment whose rollout ends starts the next pending rollout at once (the loop is
+`agents.episodes.run_lockstep`).
 
 Reproducibility (choices, see BUILD_NOTES.md):
 - Rollout ``i`` re-seeds its environment's random state with ``rollout_seed(seed, i)`` before its
@@ -41,6 +42,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np  # noqa: E402
 
 import arm_suite  # noqa: E402
+from agents import episodes  # noqa: E402
 
 __all__ = ["Rollouts", "collect_rollouts", "rollout_seed", "render_rollout_video", "SIGNALS"]
 
@@ -277,40 +279,31 @@ def collect_rollouts(
         if bar is not None:
             bar.update(1)
 
-    next_rollout = 0
-    for e in range(num_envs):
-        start(e, next_rollout)
-        next_rollout += 1
-    active = list(range(num_envs))
+    def act(active):
+        obs = current[active, :policy_size].astype(np.float32)
+        commands = np.asarray(policy(obs, deterministic=deterministic, rng=rng), np.float64)
+        if commands.shape != (len(active), 6):
+            raise ValueError(
+                f"the policy returned shape {commands.shape} for {len(active)} "
+                "observations; expected (n, 6)"
+            )
+        return commands
+
+    def on_step(e, time_step):
+        nonlocal buffers, capacity
+        signals = time_step.observation["signals"]
+        n = steps[e]
+        if n == capacity:  # a longer time limit than foreseen: grow every buffer
+            buffers = np.concatenate([buffers, np.empty_like(buffers)], axis=1)
+            capacity = buffers.shape[1]
+        buffers[e, n] = signals
+        current[e] = signals
+        steps[e] = n + 1
+        if time_step.last():
+            finish(e, time_step.discount == 0.0)
+
     try:
-        while active:
-            obs = current[active, :policy_size].astype(np.float32)
-            commands = np.asarray(policy(obs, deterministic=deterministic, rng=rng), np.float64)
-            if commands.shape != (len(active), 6):
-                raise ValueError(
-                    f"the policy returned shape {commands.shape} for {len(active)} "
-                    "observations; expected (n, 6)"
-                )
-            still = []
-            for row, e in enumerate(active):
-                time_step = envs[e].step(commands[row])
-                signals = time_step.observation["signals"]
-                n = steps[e]
-                if n == capacity:  # a longer time limit than foreseen: grow every buffer
-                    buffers = np.concatenate([buffers, np.empty_like(buffers)], axis=1)
-                    capacity = buffers.shape[1]
-                buffers[e, n] = signals
-                current[e] = signals
-                steps[e] = n + 1
-                if time_step.last():
-                    finish(e, time_step.discount == 0.0)
-                    if next_rollout < num_rollouts:
-                        start(e, next_rollout)
-                        next_rollout += 1
-                        still.append(e)
-                else:
-                    still.append(e)
-            active = still
+        episodes.run_lockstep(envs, num_rollouts, start, act, on_step)
     finally:
         if bar is not None:
             bar.close()

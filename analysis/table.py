@@ -54,6 +54,7 @@ from analysis.paper import IDS, METRICS, MODELS, PER_ID_METRICS, REQUIREMENTS
 __all__ = [
     "ResultsTable",
     "format_cells",
+    "r_f_values",
     "build_table",
     "to_markdown",
     "to_csv",
@@ -205,6 +206,19 @@ def _r_f(cells: Mapping[Tuple[str, str, int], Mapping], model: str, requirement:
             f"{ids}); shown as '-'."
         )
     return r, note
+
+
+def r_f_values(results: Sequence[Mapping]) -> Dict[Tuple[str, str], float]:
+    """R_F per (model, requirement) of per-cell results, as Table I shows it (the findings
+    judge these same values): only groups with at least ``MIN_IDS_FOR_RF`` IDs of finite
+    movement time among the cells that count; NaN where the movement time is constant."""
+    cells = _index_results(results)
+    out = {}
+    for model, requirement in sorted({key[:2] for key in cells}):
+        r, _ = _r_f(cells, model, requirement)
+        if r is not None:
+            out[(model, requirement)] = r
+    return out
 
 
 def format_cells(

@@ -3,7 +3,7 @@
   python benchmarks/convergence.py --preset study --study_dir study_runs/convergence
   python benchmarks/convergence.py --summarize /work/exp/run_a /work/exp/run_b   # existing runs
 
-Trains (through `analysis.study`, local backend: one single-threaded job per core) and
+Trains (through `study.run`, local backend: one single-threaded job per core) and
 evaluates every panel job, then prints per cell and seed: whether and when (env steps, wall
 and CPU minutes) the run met the convergence criterion (`agents.train.convergence`), its final
 greedy success on the paper's evaluation target, and p_line / v_bell / u_triphasic beside the
@@ -163,14 +163,15 @@ def main():
     if args.summarize:
         rows = [job_row(w) for w in args.summarize]
     else:
-        from analysis import study
+        from study import jobs as study_jobs
+        from study import run
 
         seeds = [int(s) for s in args.seeds.split(",")]
         jobs = [(args.cells.split(","), seeds)]
         if args.hardest:
             jobs.append(([args.hardest], [int(s) for s in args.hardest_seeds.split(",")]))
         for cells, job_seeds in jobs:
-            study.run_study(
+            run.run_study(
                 args.study_dir,
                 cells=cells,
                 seeds=job_seeds,
@@ -181,7 +182,7 @@ def main():
                 concurrency=args.concurrency,
             )
         rows = [
-            job_row(study.job_dir(args.study_dir, cell, seed))
+            job_row(study_jobs.job_dir(args.study_dir, cell, seed))
             for cells, job_seeds in jobs
             for cell in cells
             for seed in job_seeds

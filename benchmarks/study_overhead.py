@@ -1,4 +1,4 @@
-"""Overhead of the study runner: two tiny cells through `analysis.study` (local backend, one
+"""Overhead of the study runner: two tiny cells through `study.run` (local backend, one
 job at a time) against the same two cells trained and evaluated in one plain process loop.
 
   python benchmarks/study_overhead.py [--cells baseline_pos_id2,baseline_pos_vel_id2]
@@ -19,7 +19,7 @@ import time
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from analysis import study  # noqa: E402  (sets MUJOCO_GL before dm_control)
+from study import run as study  # noqa: E402  (sets MUJOCO_GL before dm_control)
 
 
 def _cpu():

@@ -5,13 +5,13 @@ import math
 import os
 import subprocess
 import sys
-import warnings
+import types
 
 import numpy as np
 import pytest
 
 import arm_suite
-from analysis import evaluate, metrics
+from analysis import evaluate
 from analysis import rollouts as rollouts_lib
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -330,7 +330,11 @@ def test_cli_error_for_workdir_without_policy(tmp_path):
     assert "error" in proc.stderr and "policy" in proc.stderr
 
 
-def test_fitts_from_cells():
+def test_r_f_values_is_table_ones_r_f():
+    """table.r_f_values is the project's one R_F per model x requirement (Table I's row and
+    finding (d)): over the IDs with a finite movement time, absent below 3 such IDs."""
+    from analysis import table
+
     cells = [
         dict(
             model="hybrid",
@@ -340,20 +344,59 @@ def test_fitts_from_cells():
         )
         for k in (2, 3, 4, 5)
     ]
-    cells.append(
-        dict(model="baseline", requirement="pos", index_of_difficulty=2, movement_time=None)
+    cells += [
+        dict(model="baseline", requirement="pos", index_of_difficulty=2, movement_time=None),
+        dict(
+            model="baseline", requirement="pos", index_of_difficulty=3, movement_time=float("nan")
+        ),
+        dict(model="baseline", requirement="pos", index_of_difficulty=4, movement_time=0.5),
+    ]
+    out = table.r_f_values(cells)
+    assert out == {("hybrid", "pos_vel"): pytest.approx(1.0)}
+    text, notes = table.format_cells(cells)
+    assert text[("R_F", "pos_vel", "hybrid", "all")].startswith("1.000 (")
+    assert ("R_F", "pos", "baseline", "all") not in text and any(
+        "baseline, pos" in n for n in notes
     )
-    cells.append(
-        dict(model="baseline", requirement="pos", index_of_difficulty=3, movement_time=float("nan"))
-    )
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", metrics.MetricWarning)
-        out = evaluate.fitts_from_cells(cells)
-    fit = out[("hybrid", "pos_vel")]
-    assert fit["R_F"] == pytest.approx(1.0)
-    assert fit["a"] == pytest.approx(0.2) and fit["b"] == pytest.approx(0.1)
-    assert fit["ids"] == [2, 3, 4, 5]
-    assert math.isnan(out[("baseline", "pos")]["R_F"])
+
+
+def test_lockstep_loop_runs_every_episode_once():
+    """agents.episodes.run_lockstep (the loop of collect_rollouts and of greedy evaluation):
+    episodes start in order, one at a time per environment, an ended episode's environment
+    starts the next pending one at once, and each step gets one batched act call."""
+    from agents import episodes
+
+    lengths = [3, 1, 4, 1, 5]  # steps of episode i
+
+    class Env:
+        def __init__(self):
+            self.episode, self.t = None, 0
+
+        def step(self, action):
+            self.t += 1
+            assert action == (self.episode, self.t - 1)
+            return types.SimpleNamespace(last=lambda: self.t == lengths[self.episode])
+
+    envs = [Env(), Env()]
+    begun, acted, ended = [], [], []
+
+    def begin(e, episode):
+        envs[e].episode, envs[e].t = episode, 0
+        begun.append((e, episode))
+
+    def act(active):
+        acted.append(list(active))
+        return [(envs[e].episode, envs[e].t) for e in active]
+
+    def on_step(e, ts):
+        if ts.last():
+            ended.append(envs[e].episode)
+
+    episodes.run_lockstep(envs, len(lengths), begin, act, on_step)
+    assert begun == [(0, 0), (1, 1), (1, 2), (0, 3), (0, 4)]
+    assert sorted(ended) == list(range(len(lengths)))
+    assert sum(len(a) for a in acted) == sum(lengths)
+    assert acted[:2] == [[0, 1], [0, 1]]
 
 
 def test_evaluation_video_is_large_and_labelled(tmp_path):

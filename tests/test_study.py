@@ -21,7 +21,9 @@ import pytest
 import arm_suite
 from agents import checkpoint as ckpt
 from agents import files
-from analysis import backends, study
+from analysis import findings as findings_lib
+from analysis import report as report_lib
+from study import backends, jobs, run, status
 
 FAST = ["mpo.steps_before_batches=100000"]
 RUN = dict(seeds=[0], preset="tiny", overrides=FAST, rollouts=5, video=False)
@@ -29,11 +31,11 @@ RUN = dict(seeds=[0], preset="tiny", overrides=FAST, rollouts=5, video=False)
 
 # ----------------------------------------------------------------------------- selection
 def test_select_cells_patterns_and_order():
-    assert study.select_cells(None) == list(arm_suite.ALL)
-    assert study.select_cells("") == list(arm_suite.ALL)
-    assert study.select_cells("baseline_pos_id*") == [f"baseline_pos_id{k}" for k in (2, 3, 4, 5)]
+    assert run.select_cells(None) == list(arm_suite.ALL)
+    assert run.select_cells("") == list(arm_suite.ALL)
+    assert run.select_cells("baseline_pos_id*") == [f"baseline_pos_id{k}" for k in (2, 3, 4, 5)]
     # several patterns, overlaps counted once, arm_suite.ALL order kept
-    got = study.select_cells(" *_pos_vel_id5, baseline_pos_vel_id5 ,hybrid_pos_id2")
+    got = run.select_cells(" *_pos_vel_id5, baseline_pos_vel_id5 ,hybrid_pos_id2")
     assert got == [
         "baseline_pos_vel_id5",
         "execution_noise_pos_vel_id5",
@@ -41,28 +43,28 @@ def test_select_cells_patterns_and_order():
         "hybrid_pos_id2",
         "hybrid_pos_vel_id5",
     ]
-    assert study.select_cells(["hybrid_pos_id2"]) == ["hybrid_pos_id2"]
-    assert len(study.select_cells("*")) == 48
+    assert run.select_cells(["hybrid_pos_id2"]) == ["hybrid_pos_id2"]
+    assert len(run.select_cells("*")) == 48
 
 
 def test_select_cells_errors_list_valid_names():
     with pytest.raises(ValueError) as err:
-        study.select_cells("baseline_pos_id*,baseline_pos_id7")
+        run.select_cells("baseline_pos_id*,baseline_pos_id7")
     text = str(err.value)
     assert "['baseline_pos_id7']" in text and "hybrid_pos_vel_acc_id5" in text
 
 
 def test_parse_seeds():
-    assert study.parse_seeds("3") == [0, 1, 2]
-    assert study.parse_seeds("0,5") == [0, 5]
-    assert study.parse_seeds("7,") == [7]
+    assert run.parse_seeds("3") == [0, 1, 2]
+    assert run.parse_seeds("0,5") == [0, 5]
+    assert run.parse_seeds("7,") == [7]
     for bad in ("0", "-1", "a", "1,1", "1,-2"):
         with pytest.raises(ValueError, match="seeds"):
-            study.parse_seeds(bad)
+            run.parse_seeds(bad)
 
 
 def test_job_dir_naming(tmp_path):
-    assert study.job_dir(tmp_path, "hybrid_pos_id2", 3) == str(
+    assert jobs.job_dir(tmp_path, "hybrid_pos_id2", 3) == str(
         tmp_path / "hybrid_pos_id2" / "seed_3"
     )
 
@@ -78,7 +80,7 @@ def test_aggregate_means_std_and_invalid_v_bell():
         _result("baseline_pos_vel_id2", 1, p_line=1.0, v_bell=float("nan"), movement_time=0.7),
         _result("baseline_pos_id2", 0, p_line=0.95, v_bell=None),
     ]
-    cells = {c["cell"]: c for c in study.aggregate(rs)}
+    cells = {c["cell"]: c for c in report_lib.aggregate(rs)}
     c = cells["baseline_pos_vel_id2"]
     assert c["n_seeds"] == 2 and c["p_line"] == pytest.approx(0.95)
     assert c["p_line_std"] == pytest.approx(0.0707, abs=1e-3)
@@ -114,13 +116,13 @@ def test_findings_pass_fail_not_run():
                 movement_time=0.5,
             )
         )
-    status = {f["claim"][:3]: f["status"] for f in study.findings(cells)}
+    status = {f["claim"][:3]: f["status"] for f in findings_lib.findings(cells)}
     # (d): baseline pos_vel has a constant movement time, so its R_F is undefined: FAIL
     assert status == {"(a)": "PASS", "(b)": "PASS", "(c)": "PASS", "(d)": "FAIL", "(e)": "FAIL"}
     only_pos = [c for c in cells if c["requirement"] == "pos"]
-    status = {f["claim"][:3]: f["status"] for f in study.findings(only_pos)}
+    status = {f["claim"][:3]: f["status"] for f in findings_lib.findings(only_pos)}
     assert status["(b)"] == "NOT RUN" and status["(c)"] == "NOT RUN"
-    assert all(f["status"] == "NOT RUN" for f in study.findings([]))
+    assert all(f["status"] == "NOT RUN" for f in findings_lib.findings([]))
 
 
 def test_report_judges_findings_on_learned_agents_only(tmp_path):
@@ -144,7 +146,7 @@ def test_report_judges_findings_on_learned_agents_only(tmp_path):
         movement_time=float("nan"),
         success_rate=0.0,
     )
-    path = study.write_report(str(tmp_path), [good, bad], [])
+    path = report_lib.write_report(str(tmp_path), [good, bad], [])
     with open(path) as f:
         report = f.read()
     assert "left out: baseline_pos_id3 seed 0" in report
@@ -176,7 +178,7 @@ def test_aggregate_counts_converged_seeds_with_spread():
         _agent("hybrid_pos_vel_id4", 0, success=0.2, p_line=0.3),  # did not learn
         _result("hybrid_pos_vel_id5", 0, p_line=0.7, success_rate=0.9),  # predates the flag
     ]
-    cells = {c["cell"]: c for c in study.aggregate(rs)}
+    cells = {c["cell"]: c for c in report_lib.aggregate(rs)}
     c = cells["hybrid_pos_vel_id3"]
     assert (c["n_seeds"], c["n_converged"]) == (3, 2)
     assert c["p_line"] == pytest.approx(0.85) and c["movement_time"] == pytest.approx(0.6)
@@ -203,7 +205,7 @@ def test_report_marks_not_converged_cells_budgets_and_spread(tmp_path):
             )
         )
     rs.append(_agent("baseline_pos_vel_id3", 1, p_line=0.94, v_bell=0.8, movement_time=0.5))
-    report = open(study.write_report(str(tmp_path), rs, [])).read()
+    report = open(report_lib.write_report(str(tmp_path), rs, [])).read()
     table_i = report.split("## Table I")[1].split("## Seed spread")[0]
     assert max(len(line) for line in table_i.splitlines() if line.startswith("|")) < 120
     row = next(line for line in table_i.splitlines() if line.startswith("| pos_vel     | p_line"))
@@ -225,7 +227,7 @@ def test_report_marks_not_converged_cells_budgets_and_spread(tmp_path):
 def _fake_job(root, cell, steps, total=1000, age=5.0, phase="training", rate=50.0, log=()):
     from agents import train
 
-    workdir = study.job_dir(root, cell, 0)
+    workdir = jobs.job_dir(root, cell, 0)
     os.makedirs(workdir)
     train.resolve_run(workdir, env=cell, seed=0, preset="tiny", overrides=[f"total_steps={total}"])
     if log:
@@ -234,7 +236,7 @@ def _fake_job(root, cell, steps, total=1000, age=5.0, phase="training", rate=50.
             f.writelines(f"{s},{e},{t}\n" for s, e, t in log)
     if phase is not None:
         files.write_json_atomic(
-            os.path.join(workdir, backends.PROGRESS_FILE),
+            os.path.join(workdir, jobs.PROGRESS_FILE),
             dict(
                 phase=phase,
                 steps=steps,
@@ -267,21 +269,21 @@ def test_job_progress_status_view_and_progress_lines(tmp_path, capsys):
     files.write_json_atomic(
         os.path.join(finished, "evaluation", "metrics.json"), dict(success_rate=1.0)
     )
-    assert study.is_finished(finished)  # stopped early after convergence: finished
+    assert jobs.is_finished(finished)  # stopped early after convergence: finished
     files.write_json_atomic(
         tmp_path / "failures.json",
         [dict(cell="baseline_pos_id5", seed=0, attempts=3, error="Trace\nRuntimeError: boom")],
     )
 
-    p = study.job_progress(running)
+    p = status.job_progress(running)
     assert (p["state"], p["steps"], p["total_steps"]) == ("training", 600, 1000)
     assert p["eta_s"] == pytest.approx(8.0) and p["eval_success"] == 0.45
-    line = study.progress_line("baseline_pos_id2/seed_0", p)
+    line = status.progress_line("baseline_pos_id2/seed_0", p)
     assert line == (
         "baseline_pos_id2/seed_0: training, step 600/1,000 (60 %), greedy success 0.45 "
         "(target 0.60) at step 500, 50 steps/s, ETA 0m08s"
     )
-    states = {(r["cell"], r["state"], r["note"]) for r in study.study_status(tmp_path)}
+    states = {(r["cell"], r["state"], r["note"]) for r in status.study_status(tmp_path)}
     assert states == {
         ("baseline_pos_id2", "training", ""),
         ("baseline_pos_id3", "interrupted", ""),
@@ -289,14 +291,14 @@ def test_job_progress_status_view_and_progress_lines(tmp_path, capsys):
         ("baseline_pos_id5", "failed", "RuntimeError: boom"),
         ("hybrid_pos_id2", "finished", "success 1.00, converged at step 300"),
     }
-    text = study.format_status(study.study_status(tmp_path))
+    text = status.format_status(status.study_status(tmp_path))
     assert max(len(line) for line in text.splitlines()) < 120
     assert text.splitlines()[-1] == (
         "5 job(s): 1 evaluating, 1 failed, 1 finished, 1 interrupted, 1 training"
     )
 
-    reporter = study._ProgressReporter(0.05)
-    reporter.add(backends.Job("baseline_pos_id2", 0, running, "tiny"))
+    reporter = status.ProgressReporter(0.05)
+    reporter.add(jobs.Job("baseline_pos_id2", 0, running, "tiny"))
     time.sleep(0.3)
     reporter.stop()
     out = capsys.readouterr().out
@@ -308,26 +310,26 @@ def test_progress_writer_rate_limits_and_counts_steps(tmp_path):
         steps = 100
         config = type("C", (), {"total_steps": 1000})
 
-    hook = backends.progress_writer(str(tmp_path), every=3600)
+    hook = jobs.progress_writer(str(tmp_path), every=3600)
     trainer = Trainer()
     hook(trainer)  # the first call writes
-    first = json.load(open(tmp_path / backends.PROGRESS_FILE))
+    first = json.load(open(tmp_path / jobs.PROGRESS_FILE))
     assert (first["steps"], first["total_steps"], first["steps_per_s"]) == (100, 1000, None)
     trainer.steps = 200
     hook(trainer)  # within the hour: no write
-    assert json.load(open(tmp_path / backends.PROGRESS_FILE))["steps"] == 100
-    hook = backends.progress_writer(str(tmp_path), every=0)
+    assert json.load(open(tmp_path / jobs.PROGRESS_FILE))["steps"] == 100
+    hook = jobs.progress_writer(str(tmp_path), every=0)
     hook(trainer)
     trainer.steps = 300
     hook(trainer)
-    second = json.load(open(tmp_path / backends.PROGRESS_FILE))
+    second = json.load(open(tmp_path / jobs.PROGRESS_FILE))
     assert second["steps"] == 300 and second["steps_per_s"] > 0
 
 
 def test_status_cli_prints_the_jobs(tmp_path):
     _fake_job(tmp_path, "baseline_pos_id2", 600, log=[(500, 0.45, 0.6)])
     out = subprocess.run(
-        [sys.executable, "-m", "analysis.study", f"--study_dir={tmp_path}", "--status"],
+        [sys.executable, "-m", "study", f"--study_dir={tmp_path}", "--status"],
         capture_output=True,
         text=True,
         timeout=300,
@@ -346,7 +348,7 @@ def test_resume_skip_retry_and_failure_report(tmp_path):
     from agents.train import train
 
     done, bad = "baseline_pos_id2", "baseline_pos_vel_id2"
-    workdir = study.job_dir(tmp_path, done, 0)
+    workdir = jobs.job_dir(tmp_path, done, 0)
 
     def kill_after_first_checkpoint(trainer):
         if os.path.exists(os.path.join(workdir, "checkpoints", "LATEST")):
@@ -364,7 +366,7 @@ def test_resume_skip_retry_and_failure_report(tmp_path):
         )
     assert not os.path.exists(os.path.join(workdir, "summary.json"))
 
-    out = study.run_study(
+    out = run.run_study(
         tmp_path, [done, bad], concurrency=2, retries=1, inject_failures={bad: 99}, **RUN
     )
     # the interrupted job resumed from its checkpoint, not from zero
@@ -388,22 +390,20 @@ def test_resume_skip_retry_and_failure_report(tmp_path):
     # rerun: the finished job is skipped (not retrained), a transient failure is retried away
     summary = os.path.join(workdir, "summary.json")
     mtime = os.stat(summary).st_mtime_ns
-    out = study.run_study(
+    out = run.run_study(
         tmp_path, [done, bad], concurrency=2, retries=1, inject_failures={bad: 1}, **RUN
     )
     assert out["skipped"] == [f"{done}/seed_0"] and out["ran"] == [f"{bad}/seed_0"]
     assert os.stat(summary).st_mtime_ns == mtime
     assert out["failures"] == [] and json.load(open(tmp_path / "failures.json")) == []
     assert sorted(r["cell"] for r in out["results"]) == sorted([done, bad])
-    assert (
-        json.load(open(os.path.join(study.job_dir(tmp_path, bad, 0), "job.json")))["attempt"] == 1
-    )
+    assert json.load(open(os.path.join(jobs.job_dir(tmp_path, bad, 0), "job.json")))["attempt"] == 1
 
     # the study directory keeps its settings
     with pytest.raises(ValueError, match="preset"):
-        study.run_study(tmp_path, [done], **dict(RUN, preset="paper"))
+        run.run_study(tmp_path, [done], **dict(RUN, preset="paper"))
     with pytest.raises(ValueError, match="overrides"):
-        study.run_study(tmp_path, [done], **dict(RUN, overrides=[]))
+        run.run_study(tmp_path, [done], **dict(RUN, overrides=[]))
 
 
 # ----------------------------------------------------------------------------- Ray
@@ -413,13 +413,13 @@ def test_ray_backend_runs_two_cells(tmp_path):
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
         cells = ["baseline_pos_id2", "execution_noise_pos_id2"]
-        out = study.run_study(tmp_path, cells, backend="ray", ray_num_cpus=1, retries=0, **RUN)
+        out = run.run_study(tmp_path, cells, backend="ray", ray_num_cpus=1, retries=0, **RUN)
     finally:
         ray.shutdown()
     assert out["failures"] == []
     assert [r["cell"] for r in out["results"]] == cells
     for cell in cells:
-        assert study.is_finished(study.job_dir(tmp_path, cell, 0))
+        assert jobs.is_finished(jobs.job_dir(tmp_path, cell, 0))
     assert os.path.exists(out["report"])
 
 

@@ -1,0 +1,489 @@
+"""The study's report: per-cell aggregates over seeds, results.csv, the Fitts figures and
+report.md (with Table I, the seed spread, the paper's findings and each agent's budget).
+
+Input: the finished jobs' result dicts (study.jobs.load_result: the training summary's fields,
+`metrics` = the evaluation's metrics.json).  Nothing here schedules or runs anything.
+"""
+
+import csv
+import math
+import os
+import time
+from typing import Callable, Dict, List, Mapping, Optional, Sequence
+
+import numpy as np
+
+import arm_suite
+from agents.files import read_json
+from analysis import figures, table
+
+SETTINGS_FILE = "study.json"
+"""The study directory's settings (written by study.run; the report names its preset)."""
+
+AGG_METRICS = (
+    "p_line",
+    "v_bell",
+    "v_bell_margin",
+    "u_triphasic",
+    "u_triphasic_pairs",
+    "movement_time",
+    "success_rate",
+)
+
+LEARNED_SUCCESS = 0.5
+"""A job whose evaluation success rate is below this is reported as not having learned."""
+
+SUMMARY_KEYS = (
+    "preset",
+    "total_steps",
+    "steps",
+    "updates",
+    "converged",
+    "converged_step",
+    "converged_wall_s",
+    "converged_cpu_s",
+    "final_eval_success",
+    "final_target_success",
+    "stopped_early",
+    "cpu_s",
+)
+"""summary.json fields (agents.train) every result carries (study.jobs.load_result): the
+agent's budget and convergence."""
+
+
+def as_float(value):
+    """Metric value -> float; None (an invalid value written as null) -> NaN."""
+    try:
+        return float("nan") if value is None else float(value)
+    except (TypeError, ValueError):
+        return float("nan")
+
+
+def fmt_num(value, digits=2):
+    if value is None:
+        return "n/a"
+    v = as_float(value)
+    return "-" if not math.isfinite(v) else f"{v:.{digits}f}"
+
+
+def success_of(result) -> Optional[float]:
+    """Evaluation success rate (fixed target), else the last training evaluation's."""
+    for value in (result["metrics"].get("success_rate"), result.get("final_eval_success")):
+        if value is not None and math.isfinite(as_float(value)):
+            return as_float(value)
+    return None
+
+
+def learned(result) -> Optional[bool]:
+    s = success_of(result)
+    return None if s is None else s >= LEARNED_SUCCESS
+
+
+def converged(result) -> Optional[bool]:
+    """The training's convergence flag (summary.json); None for runs that predate it."""
+    value = result.get("converged")
+    return None if value is None else bool(value)
+
+
+def counts(result) -> bool:
+    """Whether an agent enters Table I and the findings: it learned (evaluation success >=
+    LEARNED_SUCCESS) and its training did not end unconverged."""
+    return learned(result) is not False and converged(result) is not False
+
+
+def aggregate(results: Sequence[Mapping]) -> List[dict]:
+    """One dict per cell for analysis.table: mean over seeds of each metric, '<metric>_std'
+    (sample std, only with >= 2 values), '<metric>_min' / '<metric>_max' (the seed spread),
+    n_seeds; v_bell averages its valid seeds ('v_bell_n_valid'), NaN (invalid) when none is.
+    The statistics are over the seeds that count (`counts`: n_converged of them) when there is
+    one, else over all seeds (table.py then shows 'n/c' in place of the values)."""
+    by_cell: Dict[str, List[Mapping]] = {}
+    for r in results:
+        by_cell.setdefault(r["cell"], []).append(r)
+    cells = []
+    for cell in [c for c in arm_suite.ALL if c in by_cell]:
+        every = by_cell[cell]
+        rs = [r for r in every if counts(r)] or every
+        out = dict(
+            arm_suite.parse_name(cell),
+            cell=cell,
+            n_seeds=len(every),
+            n_converged=sum(counts(r) for r in every),
+        )
+        for m in AGG_METRICS:
+            present = [r["metrics"][m] for r in rs if m in r["metrics"]]
+            if not present:
+                continue
+            values = np.array([as_float(v) for v in present])
+            valid = values[np.isfinite(values)]
+            out[m] = float(valid.mean()) if valid.size else float("nan")
+            out[f"{m}_std"] = float(valid.std(ddof=1)) if valid.size >= 2 else None
+            out[f"{m}_min"] = float(valid.min()) if valid.size else float("nan")
+            out[f"{m}_max"] = float(valid.max()) if valid.size else float("nan")
+            if m == "v_bell":
+                out["v_bell_n_valid"] = int(valid.size)
+        cells.append(out)
+    return cells
+
+
+RESULT_COLUMNS = (
+    "cell",
+    "model",
+    "requirement",
+    "index_of_difficulty",
+    "seed",
+    "status",
+    "p_line",
+    "v_bell",
+    "u_triphasic",
+    "u_triphasic_pairs",
+    "movement_time",
+    "success_rate",
+    "u_triphasic_sequence",
+    "final_eval_success",
+    "final_target_success",
+    "learned",
+    "counts",
+    "preset",
+    "steps",
+    "total_steps",
+    "converged",
+    "converged_step",
+    "converged_wall_s",
+    "converged_cpu_s",
+    "stopped_early",
+    "cpu_s",
+    "updates",
+    "train_wall_s",
+    "eval_s",
+    "job_s",
+    "resumed_from_step",
+    "attempts",
+    "figures",
+    "error",
+)
+
+
+def _result_row(r):
+    row = dict(
+        arm_suite.parse_name(r["cell"]),
+        cell=r["cell"],
+        seed=r["seed"],
+        status="ok",
+        learned=learned(r),
+        attempts=r.get("attempt", 0) + 1,
+        figures=";".join(f"{r['cell']}/seed_{r['seed']}/{f}" for f in r.get("figures", [])),
+    )
+    for k in AGG_METRICS:
+        row[k] = r["metrics"].get(k)
+    for k in (
+        *SUMMARY_KEYS,
+        "train_wall_s",
+        "eval_s",
+        "job_s",
+        "resumed_from_step",
+    ):
+        row[k] = r.get(k)
+    row["counts"] = counts(r)
+    row["u_triphasic_sequence"] = " / ".join(
+        f"{k} {v}" for k, v in (r["metrics"].get("u_triphasic_sequence") or {}).items()
+    )
+    return row
+
+
+def write_results_csv(path, results, failures):
+    """One row per (cell, seed): finished jobs, then this run's failures."""
+    rows = [_result_row(r) for r in results]
+    rows += [
+        dict(
+            arm_suite.parse_name(f["cell"]),
+            cell=f["cell"],
+            seed=f["seed"],
+            status="failed",
+            attempts=f["attempts"],
+            error=f["error"].splitlines()[-1],
+        )
+        for f in failures
+    ]
+    with open(path, "w", newline="") as f:
+        writer = csv.DictWriter(f, RESULT_COLUMNS)
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({k: ("" if row.get(k) is None else row[k]) for k in RESULT_COLUMNS})
+
+
+def _fitts_figures(study_dir, results, log) -> List[str]:
+    """figures/fitts_<model>_<requirement>.png (MT against ID, one point per agent, the per-ID
+    means, the Fitts line and R_F) per model x requirement with >= table.MIN_IDS_FOR_RF IDs
+    whose agents count (`counts`); paths relative to the study directory."""
+    groups: Dict[tuple, List[tuple]] = {}
+    for r in results:
+        if not counts(r):
+            continue
+        c = arm_suite.parse_name(r["cell"])
+        mt = as_float(r["metrics"].get("movement_time"))
+        if math.isfinite(mt):
+            groups.setdefault((c["model"], c["requirement"]), []).append(
+                (c["index_of_difficulty"], mt)
+            )
+    paths = []
+    for (model, req), pts in sorted(groups.items()):
+        if len({p[0] for p in pts}) < table.MIN_IDS_FOR_RF:
+            continue
+        rel = os.path.join("figures", f"fitts_{model}_{req}.png")
+        try:
+            figures.plot_fitts(
+                [p[0] for p in pts],
+                [p[1] for p in pts],
+                os.path.join(study_dir, rel),
+                title=f"{model}, {req}: movement time against ID",
+            )
+            paths.append(rel)
+        except Exception as e:  # noqa: BLE001 -- a figure must not lose the report
+            log(f"warning: Fitts figure for {model} {req} failed: {e}")
+    return paths
+
+
+def _md_table(header, rows):
+    esc = lambda s: str(s).replace("|", "\\|").replace("\n", " ")  # noqa: E731
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(esc(c) for c in row) + " |" for row in rows]
+    return "\n".join(lines)
+
+
+def _spread(c, metric, digits=2):
+    """'mean±std [min, max]' over a cell's counted seeds; '-' when undefined."""
+    mean = c.get(metric)
+    if mean is None:
+        return "n/a"
+    text = fmt_num(mean, digits)
+    if c.get(f"{metric}_std") is not None:
+        text += f"±{fmt_num(c[f'{metric}_std'], digits)}"
+        text += f" [{fmt_num(c.get(f'{metric}_min'), digits)}, {fmt_num(c.get(f'{metric}_max'), digits)}]"
+    return text
+
+
+def _budget(r) -> str:
+    """'study, 1,200,000/4,000,000 steps, converged at 900,000' for the agents table."""
+    steps, total = r.get("steps"), r.get("total_steps")
+    text = f"{r.get('preset') or 'n/a'}, "
+    text += f"{steps:,}" if isinstance(steps, int) else "n/a"
+    text += f"/{total:,} steps" if isinstance(total, int) else " steps"
+    if r.get("converged_step") is not None:
+        text += f", converged at {r['converged_step']:,}"
+        if r.get("stopped_early"):
+            text += " (stopped early)"
+    elif converged(r) is False:
+        text += ", **not converged**"
+    return text
+
+
+def write_report(study_dir, results, failures, log: Callable[[str], None] = print) -> str:
+    """report.md (+ report.csv, table.md, results.csv, figures/); returns report.md's path.
+    `log` gets the warnings of figures that could not be drawn."""
+    study_dir = os.path.abspath(study_dir)
+    settings = read_json(os.path.join(study_dir, SETTINGS_FILE)) or {}
+    cells = aggregate(results)
+    table_md = os.path.join(study_dir, "table.md")
+    table.write_table(cells, table_md, os.path.join(study_dir, "report.csv"))
+    write_results_csv(os.path.join(study_dir, "results.csv"), results, failures)
+    fitts = _fitts_figures(study_dir, results, log)
+
+    left_out = [r for r in results if not counts(r)]
+    presets = sorted({str(r.get("preset")) for r in results if r.get("preset")})
+    md = [
+        "# Arm-reaching study report",
+        "",
+        f"Study directory `{study_dir}`; preset `{settings.get('preset')}`, overrides "
+        f"`{settings.get('overrides')}`, {settings.get('rollouts')} evaluation rollouts per "
+        f"agent. {len(results)} finished job(s) over {len(cells)} cell(s), {len(failures)} "
+        f"failed in the latest run. Written {time.strftime('%Y-%m-%d %H:%M:%S')}."
+        + (f" Agents trained with preset(s) {', '.join(presets)}." if presets else ""),
+        "",
+    ]
+    if left_out:
+        md += [
+            f"**Warning: {len(left_out)} of {len(results)} agent(s) did not converge or did "
+            f"not learn** (training not converged, or evaluation success < "
+            f"{LEARNED_SUCCESS:.0%}): "
+            + ", ".join(
+                f"{r['cell']} seed {r['seed']} (success {fmt_num(success_of(r))}"
+                + (", not converged" if converged(r) is False else "")
+                + ")"
+                for r in left_out
+            )
+            + ". Their metrics describe an agent that does not reach the target: Table I "
+            f"shows `{table.NOT_CONVERGED}` for a cell with no other seed, `[k/n]` when k of "
+            "n seeds count.",
+            "",
+        ]
+    md += [
+        "## Table I: ours (paper)",
+        "",
+        "One table per model, mean over the seeds that count, the paper's value in brackets; "
+        f"`{table.NOT_CONVERGED}` = no seed converged, `[k/n]` = k of n seeds count, `*` = two "
+        "or three triphasic muscle pairs, `-` = invalid (v_bell: the speed never falls under "
+        "10 % of its peak). The paper's full layout with the seed spread: `table.md`; as "
+        "CSV: `report.csv`; per cell and seed: `results.csv`.",
+        "",
+        table.to_compact_markdown(cells),
+        "## Seed spread per cell",
+        "",
+        "Mean ± sample std [min, max] over the seeds that count (over all seeds for a cell "
+        "where none does). v_bell margin: how far (m/s) the deepest dip on either side of the "
+        "peak falls under the 10 %-of-peak threshold (< 0: invalid).",
+        "",
+    ]
+    rows = [
+        [
+            c["cell"],
+            f"{c['n_converged']}/{c['n_seeds']}",
+            _spread(c, "p_line"),
+            _spread(c, "v_bell"),
+            _spread(c, "v_bell_margin", 3),
+            _spread(c, "u_triphasic"),
+            _spread(c, "movement_time", 3),
+            _spread(c, "success_rate"),
+        ]
+        for c in cells
+    ]
+    md += [
+        _md_table(
+            (
+                "cell",
+                "count/seeds",
+                "p_line",
+                "v_bell",
+                "v_bell margin (m/s)",
+                "u_triphasic",
+                "MT (s)",
+                "success",
+            ),
+            rows,
+        )
+        if rows
+        else "(none finished)",
+        "",
+        "## The paper's findings, checked on our cells",
+        "",
+    ]
+    if left_out:
+        # An agent that never reaches the target has paths and profiles, but not of a reach.
+        md += [
+            "Judged on the agents that converged and learned only (evaluation success >= "
+            f"{LEARNED_SUCCESS:.0%}); left out: "
+            + ", ".join(f"{r['cell']} seed {r['seed']}" for r in left_out)
+            + ".",
+            "",
+        ]
+    learned_cells = aggregate([r for r in results if counts(r)])
+    from analysis.findings import findings  # deferred: findings uses this module's formats
+
+    for item in findings(learned_cells):
+        md += [f"- **{item['status']}** {item['claim']}.  ", f"  {item['evidence']}."]
+    md += [""]
+    if fitts:
+        md += ["## Movement time vs ID", ""] + [f"![{p}]({p})" for p in fitts] + [""]
+
+    md += [
+        "## Agents (per cell and seed)",
+        "",
+        "Training: preset, steps trained / budget, step at convergence. Success: evaluation "
+        "rollouts reaching the fixed target; target: the training's last greedy success on "
+        "it. u_triphasic: score (triphasic pairs) and each pair's phase sequence S / B / E.",
+        "",
+    ]
+    rows = []
+    for r in results:
+        m, s = r["metrics"], success_of(r)
+        fig = " ".join(
+            f"[{os.path.splitext(os.path.basename(f))[0]}]({r['cell']}/seed_{r['seed']}/{f})"
+            for f in r.get("figures", [])
+        )
+        sequence = m.get("u_triphasic_sequence") or {}
+        rows.append(
+            [
+                r["cell"],
+                r["seed"],
+                _budget(r),
+                fmt_num(m.get("p_line")),
+                fmt_num(m.get("v_bell")),
+                fmt_num(m.get("v_bell_margin"), 3),
+                f"{fmt_num(m.get('u_triphasic'), 0)} ({fmt_num(m.get('u_triphasic_pairs'), 0)}) "
+                + " / ".join(sequence.get(k, "?") for k in ("S", "B", "E")),
+                fmt_num(m.get("movement_time"), 3),
+                fmt_num(s),
+                fmt_num(r.get("final_target_success")),
+                "yes" if counts(r) else "**NO**",
+                fig or "-",
+                "; ".join(m.get("notes") or []) or "-",
+            ]
+        )
+    md += [
+        _md_table(
+            (
+                "cell",
+                "seed",
+                "training",
+                "p_line",
+                "v_bell",
+                "v_bell margin",
+                "u_triphasic (pairs) S / B / E",
+                "MT (s)",
+                "success",
+                "target",
+                "counts",
+                "figures",
+                "notes",
+            ),
+            rows,
+        )
+        if rows
+        else "(none finished)",
+        "",
+    ]
+
+    md += [
+        "## Compute per cell",
+        "",
+        "Summed over seeds: training wall-clock of the training loop over all resumes "
+        "(summary.json), environment steps, gradient updates, evaluation wall-clock, and job "
+        "wall-clock (the last job process from its first import: setup, JAX compilation, "
+        "training and evaluation; n/a for jobs run outside the study).",
+        "",
+    ]
+    keys = ("train_wall_s", "steps", "updates", "eval_s", "job_s")
+    rows, totals = [], np.zeros(len(keys))
+    for c in cells:
+        rs = [r for r in results if r["cell"] == c["cell"]]
+        vals = [sum(as_float(r.get(k)) for r in rs) for k in keys]
+        totals += np.nan_to_num(vals)
+        rows.append([c["cell"], len(rs)] + [fmt_num(v, 0) for v in vals])
+    if rows:
+        rows.append(["**total**", len(results)] + [fmt_num(v, 0) for v in totals])
+    md += [
+        _md_table(
+            ("cell", "seeds", "training s", "env steps", "updates", "evaluation s", "job s"), rows
+        )
+        if rows
+        else "(none finished)",
+        "",
+    ]
+
+    md += ["## Failures (latest run)", ""]
+    if failures:
+        for f in failures:
+            md += [
+                f"- `{f['cell']}` seed {f['seed']}: failed {f['attempts']} attempt(s); log "
+                f"`{f['workdir']}/job.log`",
+                "",
+                "  ```",
+                *("  " + line for line in f["error"].splitlines()),
+                "  ```",
+            ]
+    else:
+        md += ["None."]
+    path = os.path.join(study_dir, "report.md")
+    with open(path, "w", encoding="utf-8") as f:
+        f.write("\n".join(md) + "\n")
+    return path

@@ -1,0 +1,315 @@
+"""One job of the study: train one (cell, seed) agent, then evaluate it; and its state on disk.
+
+`run_job(job)` is the job itself, run in a fresh process by every backend (study.backends):
+JAX and fork do not mix, and a fresh process frees the learner's memory.  A job's files live in
+its workdir `<study_dir>/<cell>/seed_<s>` (an agents.train workdir): `evaluation/metrics.json`,
+`job.json`, `job.log` and `progress.json`.  `is_finished`, `load_result` and `scan_results`
+read that state back from the files alone, whichever run (or process) wrote them.
+
+Nothing here imports JAX or Ray at module level.
+"""
+
+import dataclasses
+import os
+import sys
+import time
+import traceback
+from typing import List, Optional, Tuple
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # before arm_suite imports dm_control
+
+import arm_suite  # noqa: E402
+from agents.files import WorkdirLock, read_json, to_json_types, write_json_atomic  # noqa: E402
+from analysis.report import SUMMARY_KEYS  # noqa: E402
+
+TRACEBACK_LINES = 12
+"""How many last lines of a failed job's traceback are kept in failures.json / the report."""
+
+
+class InjectedFailure(RuntimeError):
+    """Raised by a job told to fail (a test hook: Job.fail_attempts)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Job:
+    """One (cell, seed) agent of the study.
+
+    workdir: absolute path of the run (`<study_dir>/<cell>/seed_<s>`).  attempt: 0 for the first
+    try, 1.. for retries.  fail_attempts: test hook, the job raises InjectedFailure while
+    attempt < fail_attempts (before any work).
+    """
+
+    cell: str
+    seed: int
+    workdir: str
+    preset: str
+    overrides: Tuple[str, ...] = ()
+    rollouts: int = 1000
+    video: bool = True
+    attempt: int = 0
+    fail_attempts: int = 0
+    # (host, pid) of the study driver: a job on the same host stops when the driver dies.
+    driver: Optional[Tuple[str, int]] = None
+
+    @property
+    def name(self):
+        return f"{self.cell}/seed_{self.seed}"
+
+
+@dataclasses.dataclass
+class Outcome:
+    """A finished attempt: ok with the job's result dict, or not ok with the error text."""
+
+    ok: bool
+    result: Optional[dict] = None
+    error: str = ""
+
+
+def last_lines(text, n=TRACEBACK_LINES):
+    return "\n".join(text.rstrip().splitlines()[-n:])
+
+
+def checkpoint_step(workdir):
+    """Step of the workdir's newest checkpoint (0 when there is none)."""
+    pointer = os.path.join(workdir, "checkpoints", "LATEST")
+    try:
+        with open(pointer) as f:
+            return int(f.read().strip().split("_")[-1])
+    except (OSError, ValueError):
+        return 0
+
+
+def figures_of(workdir):
+    """Figure and video files the evaluation wrote (paths relative to the workdir), sorted."""
+    root = os.path.join(workdir, "evaluation")
+    found = []
+    for base, _, files in os.walk(root):
+        for name in files:
+            if name.lower().endswith((".png", ".svg", ".pdf", ".mp4", ".gif")):
+                found.append(os.path.relpath(os.path.join(base, name), workdir))
+    return sorted(found)
+
+
+PROGRESS_FILE = "progress.json"
+
+PROGRESS_EVERY_S = 20.0
+"""A job rewrites `<workdir>/progress.json` at most this often (s) while it trains."""
+
+
+def write_progress(workdir, **fields):
+    """`<workdir>/progress.json`: the job's phase and counters, read by the study's progress
+    lines and its --status view (`analysis.study.job_progress`); `updated` is epoch s."""
+    write_json_atomic(
+        os.path.join(workdir, PROGRESS_FILE), dict(fields, updated=time.time(), pid=os.getpid())
+    )
+
+
+def progress_writer(workdir, every=PROGRESS_EVERY_S):
+    """agents.train's on_iteration hook: progress.json with steps, total_steps and the env
+    steps/s since the previous write, at most every `every` s (a clock read otherwise)."""
+    last = {"time": None, "steps": 0}
+
+    def hook(trainer):
+        now = time.monotonic()
+        if last["time"] is not None and now - last["time"] < every:
+            return
+        rate = None
+        if last["time"] is not None:
+            rate = (trainer.steps - last["steps"]) / max(now - last["time"], 1e-9)
+        last.update(time=now, steps=trainer.steps)
+        write_progress(
+            workdir,
+            phase="training",
+            steps=int(trainer.steps),
+            total_steps=int(trainer.config.total_steps),
+            steps_per_s=rate,
+        )
+
+    return hook
+
+
+def run_job(job: Job) -> dict:
+    """Train (or resume, or skip if finished) then evaluate one job; returns its result dict,
+    also written, less its metrics (see evaluation/metrics.json), to `<workdir>/job.json`.
+
+    Result keys: cell, seed, attempt, resumed_from_step (the checkpoint step training resumed
+    from, 0 for a fresh start), train_s (this call's training wall-clock), train_wall_s (the
+    run's training wall-clock over all resumes, from summary.json), steps, updates,
+    final_eval_success, eval_s, job_s (this call from its first import: setup, training and
+    evaluation), metrics (the evaluation's metrics dict), figures.
+    """
+    start = time.perf_counter()
+    if job.attempt < job.fail_attempts:
+        raise InjectedFailure(
+            f"injected failure of {job.name}, attempt {job.attempt} "
+            f"(fails while attempt < {job.fail_attempts})"
+        )
+    os.environ.setdefault("MUJOCO_GL", "egl")  # before the first dm_control import
+    # Held over training and evaluation (train takes it again, re-entrantly): a rerun of the
+    # study never works beside a job process that outlived its driver.
+    with WorkdirLock(job.workdir):
+        return _run_job_locked(job, start)
+
+
+def _run_job_locked(job, start):
+    from agents.train import TrainingStopped, stop_requested, train
+    from analysis.evaluate import evaluate_workdir
+
+    resumed_from = checkpoint_step(job.workdir)
+    t0 = time.perf_counter()
+    summary = train(
+        job.workdir,
+        env=job.cell,
+        seed=job.seed,
+        preset=job.preset,
+        overrides=list(job.overrides),
+        progress=False,
+        on_iteration=progress_writer(job.workdir),
+    )
+    t1 = time.perf_counter()
+    if stop_requested() is not None:  # the driver is stopping: no evaluation to cut short
+        raise TrainingStopped(f"{job.name}: stopped before evaluation", stop_requested())
+    write_progress(job.workdir, phase="evaluating")
+    metrics = evaluate_workdir(
+        job.workdir,
+        num_rollouts=job.rollouts,
+        deterministic=True,
+        seed=job.seed,
+        video=job.video,
+        progress=False,
+    )
+    t2 = time.perf_counter()
+    result = to_json_types(
+        dict(
+            cell=job.cell,
+            seed=job.seed,
+            attempt=job.attempt,
+            resumed_from_step=resumed_from,
+            train_s=t1 - t0,
+            train_wall_s=summary.get("wall_s"),
+            steps=summary.get("steps"),
+            updates=summary.get("updates"),
+            final_eval_success=summary.get("final_eval_success"),
+            eval_s=t2 - t1,
+            job_s=t2 - start,
+            metrics=dict(metrics),
+            figures=figures_of(job.workdir),
+        )
+    )
+    # The metrics stay in evaluation/metrics.json, their one home.
+    write_json_atomic(
+        os.path.join(job.workdir, "job.json"), {k: v for k, v in result.items() if k != "metrics"}
+    )
+    return result
+
+
+class _Redirect:
+    """Sends the process's stdout/stderr (file descriptors, so C output too) to a log file."""
+
+    def __init__(self, path):
+        self.path = path
+
+    def __enter__(self):
+        os.makedirs(os.path.dirname(self.path), exist_ok=True)
+        sys.stdout.flush(), sys.stderr.flush()
+        self._saved = [os.dup(1), os.dup(2)]
+        self._file = open(self.path, "a")
+        self._file.write(
+            f"--- {time.strftime('%Y-%m-%d %H:%M:%S')} job start (pid {os.getpid()})\n"
+        )
+        self._file.flush()
+        os.dup2(self._file.fileno(), 1)
+        os.dup2(self._file.fileno(), 2)
+        return self
+
+    def __exit__(self, *exc):
+        sys.stdout.flush(), sys.stderr.flush()
+        os.dup2(self._saved[0], 1)
+        os.dup2(self._saved[1], 2)
+        for fd in self._saved:
+            os.close(fd)
+        self._file.close()
+
+
+def run_job_captured(job: Job) -> Outcome:
+    """`run_job` that never raises: the failure's traceback becomes the Outcome's error.
+    The job's own output goes to `<workdir>/job.log`."""
+    with _Redirect(os.path.join(job.workdir, "job.log")):
+        try:
+            return Outcome(True, run_job(job))
+        except BaseException:  # noqa: BLE001 -- every failure is the job's, reported by the driver
+            text = traceback.format_exc()
+            print(text, file=sys.stderr)
+            return Outcome(False, error=last_lines(text))
+
+
+# ----------------------------------------------------------------------------- state on disk
+
+
+def job_dir(study_dir, cell, seed):
+    return os.path.join(os.path.abspath(study_dir), cell, f"seed_{int(seed)}")
+
+
+def is_finished(workdir) -> bool:
+    """Evaluation written and training finished (`agents.train.training_finished`: the step
+    budget reached, or stopped early after convergence)."""
+    summary = read_json(os.path.join(workdir, "summary.json"))
+    config = read_json(os.path.join(workdir, "config.json"))
+    if (
+        not summary
+        or not config
+        or not os.path.exists(os.path.join(workdir, "evaluation", "metrics.json"))
+    ):
+        return False
+    try:
+        from agents.config import TrainConfig
+        from agents.train import training_finished
+
+        return training_finished(summary, TrainConfig.from_dict(config["config"]))
+    except (KeyError, TypeError, ValueError):  # unreadable: the job reruns, agents.train says why
+        return False
+
+
+def load_result(workdir) -> Optional[dict]:
+    """A finished job's result dict from disk (job.json, or summary + metrics), else None."""
+    if not is_finished(workdir):
+        return None
+    result = read_json(os.path.join(workdir, "job.json"))
+    summary = read_json(os.path.join(workdir, "summary.json"))
+    if result is None:  # trained and evaluated outside the study
+        result = dict(
+            cell=summary["env"],
+            seed=summary["seed"],
+            attempt=0,
+            resumed_from_step=None,
+            train_s=None,
+            train_wall_s=summary.get("wall_s"),
+            steps=summary.get("steps"),
+            updates=summary.get("updates"),
+            final_eval_success=summary.get("final_eval_success"),
+            eval_s=None,
+            figures=figures_of(workdir),
+        )
+    from analysis.evaluate import load_metrics  # nulls of invalid values back to NaN
+
+    for key in SUMMARY_KEYS:  # the summary is the record of the training, whoever ran it
+        result[key] = summary.get(key)
+    result["metrics"] = load_metrics(workdir)
+    return result
+
+
+def scan_results(study_dir) -> List[dict]:
+    """Every finished job under study_dir, in arm_suite.ALL then seed order."""
+    found = []
+    for cell in arm_suite.ALL:
+        root = os.path.join(study_dir, cell)
+        if not os.path.isdir(root):
+            continue
+        seeds = sorted(
+            int(n[5:]) for n in os.listdir(root) if n.startswith("seed_") and n[5:].isdigit()
+        )
+        for seed in seeds:
+            result = load_result(os.path.join(root, f"seed_{seed}"))
+            if result is not None:
+                found.append(result)
+    return found

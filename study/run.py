@@ -1,0 +1,373 @@
+r"""The factorial study: cells x seeds, each trained then evaluated, and one report.
+
+  python -m study --cells 'baseline_pos_id*' --seeds 1          # 4 cells, study preset
+  python -m study --cells 'hybrid_*' --seeds 3 --preset paper --backend ray \
+      --ray_address auto --study_dir /shared/study
+  python -m study --study_dir runs/study --status   # every job's state, any time
+
+(`arm-study` and `python -m analysis.study` are the same command.)  While jobs run, the driver
+prints one progress line per running job every minute (step, greedy success, ETA; from each
+job's progress.json and log.csv).
+
+`--study_dir` holds `<cell>/seed_<s>/` (one agents.train workdir each, with its
+`evaluation/metrics.json`, `job.json` and `job.log`), `study.json` (the study's settings),
+`failures.json` (the jobs that failed in the latest run), `report.md`, `report.csv` (the
+paper-layout table), `results.csv` (one row per cell and seed) and `figures/`.
+
+Rerunning the same command skips finished jobs (metrics written and training finished),
+resumes interrupted ones from their checkpoints and retries failed ones; a study directory
+keeps the preset, overrides and rollouts it was made with (other values are an error).  The
+report (analysis.report) covers every finished job in the study directory, whichever run made
+it.
+
+Test hook: ARM_STUDY_INJECT_FAILURE='<pattern>[=<attempts>],...' makes the jobs of the
+matching cells raise on their first <attempts> attempts (default: every attempt).
+"""
+
+import dataclasses
+import fnmatch
+import os
+import sys
+import time
+from typing import Dict, List, Mapping, Optional
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # before arm_suite imports dm_control
+
+from absl import flags  # noqa: E402
+
+import arm_suite  # noqa: E402
+from agents import cli, files  # noqa: E402
+from analysis.report import SETTINGS_FILE, fmt_num, write_report  # noqa: E402
+from study import backends, jobs  # noqa: E402
+from study.jobs import Job, is_finished, job_dir, scan_results  # noqa: E402
+from study.status import (  # noqa: E402
+    ProgressReporter,
+    format_status,
+    log,
+    study_status,
+)
+
+STUDY_FILE = SETTINGS_FILE
+
+FIXED_SETTINGS = ("preset", "overrides", "rollouts")
+"""Settings a study directory keeps: rerunning with other values is an error."""
+
+PROGRESS_EVERY_S = 60.0
+"""The driver prints one progress line per running job this often (s)."""
+
+INJECT_ENV = "ARM_STUDY_INJECT_FAILURE"
+
+
+def select_cells(patterns=None) -> List[str]:
+    """Cell names matching fnmatch patterns (a comma-separated string or a list; a plain
+    name matches itself), in arm_suite.ALL order.
+
+    None or '' selects all 48.  Raises ValueError naming the valid cells when a pattern
+    matches nothing.
+    """
+    if patterns is None or (isinstance(patterns, str) and not patterns.strip()):
+        return list(arm_suite.ALL)
+    if isinstance(patterns, str):
+        patterns = patterns.split(",")
+    patterns = [p.strip() for p in patterns if p.strip()]
+    if not patterns:
+        return list(arm_suite.ALL)
+    unmatched = [p for p in patterns if not fnmatch.filter(arm_suite.ALL, p)]
+    if unmatched:
+        raise ValueError(
+            f"cell pattern(s) {unmatched} match no cell; cells are "
+            "<model>_<requirement>_id<k>, valid names: " + ", ".join(arm_suite.ALL)
+        )
+    return [c for c in arm_suite.ALL if any(fnmatch.fnmatchcase(c, p) for p in patterns)]
+
+
+def parse_seeds(text) -> List[int]:
+    """'3' -> [0, 1, 2] (a count); '0,5' or '7,' -> those seeds (a comma list)."""
+    if isinstance(text, int):
+        text = str(text)
+    text = str(text).strip()
+    try:
+        if "," not in text:
+            count = int(text)
+            if count < 1:
+                raise ValueError
+            return list(range(count))
+        seeds = [int(s) for s in text.split(",") if s.strip()]
+    except ValueError:
+        raise ValueError(
+            f"--seeds must be a count (e.g. 3 for seeds 0,1,2) or a comma list of "
+            f"non-negative seeds (e.g. 0,5 or 7,), got {text!r}"
+        ) from None
+    if not seeds or min(seeds) < 0 or len(set(seeds)) != len(seeds):
+        raise ValueError(f"--seeds list must hold distinct non-negative integers, got {text!r}")
+    return seeds
+
+
+def parse_injections(text) -> Dict[str, int]:
+    """ARM_STUDY_INJECT_FAILURE text -> {cell pattern: attempts that fail}."""
+    out = {}
+    for item in (text or "").split(","):
+        if item.strip():
+            pattern, _, attempts = item.strip().partition("=")
+            out[pattern] = int(attempts) if attempts else 10**9
+    return out
+
+
+def check_study_settings(study_dir, settings: Mapping, run_info: Mapping) -> dict:
+    """Creates study.json, or checks the given settings against it; appends this run."""
+    os.makedirs(study_dir, exist_ok=True)
+    path = os.path.join(study_dir, STUDY_FILE)
+    saved = files.read_json(path)
+    if saved is None:
+        if os.path.exists(path):
+            raise ValueError(f"{path} is unreadable; repair or delete it")
+        saved = dict(settings, created=time.strftime("%Y-%m-%d %H:%M:%S"), runs=[])
+    else:
+        clash = {
+            k: dict(given=settings[k], saved=saved.get(k))
+            for k in FIXED_SETTINGS
+            if settings[k] != saved.get(k)
+        }
+        if clash:
+            raise ValueError(
+                f"{study_dir} holds a study made with other settings {clash}: a study "
+                f"directory keeps its {', '.join(FIXED_SETTINGS)}; rerun with the saved "
+                "values or choose a new --study_dir"
+            )
+    saved["runs"].append(dict(run_info, started=time.strftime("%Y-%m-%d %H:%M:%S")))
+    files.write_json_atomic(path, saved)
+    return saved
+
+
+def run_study(
+    study_dir,
+    cells=None,
+    seeds=(0,),
+    preset="study",
+    overrides=(),
+    rollouts=1000,
+    video=True,
+    backend="local",
+    concurrency=None,
+    ray_address="",
+    ray_num_cpus=1,
+    retries=2,
+    inject_failures: Optional[Mapping[str, int]] = None,
+    progress_every: float = PROGRESS_EVERY_S,
+) -> dict:
+    """Runs the selected (cell, seed) jobs not finished yet, then writes the report.
+
+    While jobs run, one line per running job every `progress_every` s (0: none) gives its
+    step, greedy success and ETA (`progress_line`).
+
+    Args:
+      cells: list of names or comma-separated patterns (see select_cells); None = all 48.
+      seeds: list of seeds.  preset, overrides: training (agents.train).  rollouts, video:
+        evaluation.  backend: 'local' (concurrency single-threaded processes, default one per
+        core) or 'ray' (ray_address '' = a local instance; ray_num_cpus per task).  retries:
+        extra attempts of a failed job.  inject_failures: test hook {cell pattern: attempts
+        that fail}.
+
+    Returns:
+      dict(report (path), results (finished jobs in the study dir), failures (this run's),
+      ran, skipped (job names)).
+    """
+    from agents.config import apply_overrides
+    from agents.presets import get_preset
+
+    cells = select_cells(cells)
+    seeds = [int(s) for s in seeds]
+    overrides = [str(o) for o in overrides]
+    if backend not in backends.BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}; valid: {backends.BACKENDS}")
+    if not seeds or min(seeds) < 0:
+        raise ValueError(f"seeds must be a non-empty list of non-negative integers, got {seeds!r}")
+    if int(retries) < 0:
+        raise ValueError(f"retries must be >= 0, got {retries!r}")
+    if int(rollouts) < 1:
+        raise ValueError(f"rollouts must be >= 1, got {rollouts!r}")
+    apply_overrides(get_preset(preset), overrides)  # a bad preset / --set fails here, not 48x
+    if concurrency is None:
+        concurrency = os.cpu_count() or 1  # single-threaded jobs: one per core
+    study_dir = os.path.abspath(study_dir)
+    check_study_settings(
+        study_dir,
+        dict(preset=preset, overrides=overrides, rollouts=int(rollouts)),
+        dict(cells=cells, seeds=seeds, backend=backend, video=bool(video)),
+    )
+    injections = dict(parse_injections(os.environ.get(INJECT_ENV)), **(inject_failures or {}))
+
+    todo, skipped = [], []
+    for cell in cells:
+        for seed in seeds:
+            workdir = job_dir(study_dir, cell, seed)
+            if is_finished(workdir):
+                skipped.append(f"{cell}/seed_{seed}")
+                continue
+            fail = max([n for p, n in injections.items() if fnmatch.fnmatchcase(cell, p)] or [0])
+            todo.append(
+                Job(
+                    cell,
+                    seed,
+                    workdir,
+                    preset,
+                    tuple(overrides),
+                    int(rollouts),
+                    bool(video),
+                    0,
+                    fail,
+                )
+            )
+    log(
+        f"{len(cells)} cell(s) x {len(seeds)} seed(s): {len(skipped)} finished, "
+        f"{len(todo)} to run on {backend}"
+        + (f" ({concurrency} at a time)" if backend == "local" else "")
+    )
+
+    failures = []
+    if todo:
+        runner = backends.make_backend(backend, concurrency, ray_address, ray_num_cpus)
+        queue, done, total = list(todo), 0, len(todo)
+        reporter = ProgressReporter(progress_every)
+        try:
+            while queue or runner.busy():
+                while queue and runner.has_capacity():
+                    job = queue.pop(0)
+                    step = jobs.checkpoint_step(job.workdir)
+                    log(
+                        f"start {job.name}"
+                        + (f" (attempt {job.attempt + 1})" if job.attempt else "")
+                        + (f", resuming from step {step}" if step else "")
+                    )
+                    runner.submit(job)
+                    reporter.add(job)
+                job, outcome = runner.next_done()
+                reporter.remove(job)
+                if outcome.ok:
+                    done += 1
+                    r = outcome.result
+                    log(
+                        f"done {job.name} [{done}/{total}]: train {r['train_s']:.0f} s, eval "
+                        f"{r['eval_s']:.0f} s, success {fmt_num(r['metrics'].get('success_rate'))}"
+                    )
+                elif job.attempt < retries:
+                    log(
+                        f"FAILED {job.name} attempt {job.attempt + 1}/{retries + 1}, retrying: "
+                        f"{outcome.error.splitlines()[-1] if outcome.error else ''}"
+                    )
+                    queue.append(dataclasses.replace(job, attempt=job.attempt + 1))
+                else:
+                    done += 1
+                    log(
+                        f"FAILED {job.name} after {job.attempt + 1} attempt(s) [{done}/{total}]: "
+                        f"{outcome.error.splitlines()[-1] if outcome.error else ''}"
+                    )
+                    failures.append(
+                        dict(
+                            cell=job.cell,
+                            seed=job.seed,
+                            attempts=job.attempt + 1,
+                            workdir=os.path.relpath(job.workdir, study_dir),
+                            error=outcome.error,
+                        )
+                    )
+        except KeyboardInterrupt:
+            log("interrupted: stopping running jobs; rerun the same command to resume them")
+            raise
+        finally:
+            reporter.stop()
+            runner.close()
+    files.write_json_atomic(os.path.join(study_dir, "failures.json"), failures)
+    results = scan_results(study_dir)
+    report = write_report(study_dir, results, failures, log=log)
+    log(f"report: {report}")
+    return dict(
+        report=report,
+        results=results,
+        failures=failures,
+        ran=[j.name for j in todo],
+        skipped=skipped,
+    )
+
+
+FLAGS = flags.FLAGS
+
+
+def _define_flags():
+    """The CLI's flags, defined by main() only: agents.train and analysis.evaluate define
+    flags of the same names, and job processes import this module (as spawn's __mp_main__)
+    and those."""
+    if "study_dir" in FLAGS:
+        return
+    flags.DEFINE_string(
+        "cells",
+        "",
+        "comma-separated fnmatch patterns over the 48 cell names "
+        "<model>_<requirement>_id<k>, e.g. 'baseline_pos_id*,*_pos_vel_id5'; "
+        "empty = all 48",
+    )
+    flags.DEFINE_string(
+        "seeds",
+        "1",
+        "number of seeds per cell (3 = seeds 0,1,2) or a comma list (0,5; a single seed: 7,)",
+    )
+    flags.DEFINE_string(
+        "preset",
+        "study",
+        "training preset (agents/presets.py): study (the default: the paper's DEP warm-up, then "
+        "a cheaper learner), paper, tiny",
+    )
+    flags.DEFINE_bool(
+        "status",
+        False,
+        "print every job's state (steps, greedy success, ETA) from --study_dir and exit; "
+        "works while a study runs or after it stopped",
+    )
+    flags.DEFINE_multi_string("set", [], "training config override field=value (agents.train)")
+    flags.DEFINE_integer("rollouts", 1000, "evaluation rollouts per agent")
+    flags.DEFINE_string("study_dir", "runs/study", "directory of the study (jobs and report)")
+    flags.DEFINE_enum("backend", "local", list(backends.BACKENDS), "where jobs run")
+    flags.DEFINE_integer(
+        "concurrency", None, "local backend: single-threaded jobs at once (default: one per core)"
+    )
+    flags.DEFINE_string(
+        "ray_address",
+        "",
+        "ray backend: cluster address ('auto', "
+        "'ray://host:10001'); empty = start a local Ray instance",
+    )
+    flags.DEFINE_float("ray_num_cpus", 1, "ray backend: CPUs reserved per job")
+    flags.DEFINE_integer("retries", 2, "extra attempts of a failed job")
+    flags.DEFINE_bool("novideo", False, "skip the evaluation videos")
+
+
+def main(argv=None):
+    """Console entry point (`arm-study`, `python -m study`, `python -m analysis.study`)."""
+
+    def body():
+        if FLAGS.status:
+            print(format_status(study_status(FLAGS.study_dir)))
+            return
+        out = run_study(
+            FLAGS.study_dir,
+            select_cells(FLAGS.cells),
+            parse_seeds(FLAGS.seeds),
+            FLAGS.preset,
+            FLAGS.set,
+            FLAGS.rollouts,
+            not FLAGS.novideo,
+            FLAGS.backend,
+            FLAGS.concurrency,
+            FLAGS.ray_address,
+            FLAGS.ray_num_cpus,
+            FLAGS.retries,
+        )
+        print(out["report"])
+        if out["failures"]:
+            print(
+                f"{len(out['failures'])} job(s) failed: see {FLAGS.study_dir}/failures.json",
+                file=sys.stderr,
+            )
+            sys.exit(1)
+
+    cli.run(__name__, _define_flags, body, (ValueError,), argv)
