@@ -30,7 +30,8 @@ class TrainConfig:
     checkpoint_every: int = 100_000  # steps between checkpoints (the most a kill can lose)
     keep_checkpoints: int = 2
     time_limit: float = 3.0  # s per episode
-    # Training-target distribution of the environment ('box' or 'joint', see arm_suite.reach).
+    # Training-target distribution of the environment ('box' or 'joint', see arm_suite.reach);
+    # other environments have no targets and ignore it.
     target_distribution: str = "box"
     # Convergence (recorded by every run): greedy success >= converge_success on random training
     # targets and on the fixed evaluation target, at converge_consecutive evaluations in a row.

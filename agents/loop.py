@@ -1,10 +1,11 @@
-"""The vectorised environment loop: W arm_suite environments, one actor, replay, learner.
+"""The vectorised environment loop: W dm_env environments, one actor, replay, learner.
 
 `Trainer` owns every piece of a run's state and advances it one lockstep iteration (W env
 steps) at a time; `agents.train` decides when to evaluate, log and checkpoint. Acting runs in
 numpy (measured: a jitted single-state actor call costs 56-61 us, about one env step of
 60-62 us); learning is one jitted
-`lax.scan` round per update.
+`lax.scan` round per update. Environments come from `agents.environments` (arm_suite cells,
+dm_control suite tasks); this module reads only their specs through its `Interface`.
 """
 
 import time
@@ -12,17 +13,15 @@ import time
 import jax
 import numpy as np
 
-import arm_suite
 from agents import checkpoint as ckpt
+from agents import environments
 from agents.config import TrainConfig
 from agents.dep import DEP, DEPSchedule
 from agents.mpo import acting
-from agents.mpo.acting import to_env_action
 from agents.mpo.learning import init_learner, make_update_round, set_normalizer
 from agents.mpo.normalizer import MeanStd
 from agents.replay import Replay
 
-ACTION_DIM = len(arm_suite.MUSCLES)
 METRIC_KEYS = (
     "critic_loss",
     "actor_loss",
@@ -40,17 +39,10 @@ def env_seed(seed, index, for_evaluation=False):
 
 
 def make_envs(env_name, seed, count, time_limit, for_evaluation=False, **overrides):
-    """`count` flat-observation environments; `overrides` go to `arm_suite.load`."""
-    return [
-        arm_suite.load(
-            env_name,
-            seed=env_seed(seed, i, for_evaluation),
-            observation_mode="flat",
-            time_limit=time_limit,
-            **overrides,
-        )
-        for i in range(count)
-    ]
+    """`count` environments of `env_name` (see `agents.environments.get`); `overrides` go to
+    its factory (`arm_suite.load`, or the dm_control suite task's task_kwargs)."""
+    make = environments.get(env_name).make
+    return [make(env_seed(seed, i, for_evaluation), time_limit, **overrides) for i in range(count)]
 
 
 class Trainer:
@@ -62,11 +54,25 @@ class Trainer:
     def __init__(self, env_name, seed, config: TrainConfig):
         self.env_name, self.seed, self.config = env_name, int(seed), config
         mpo, w = config.mpo, config.num_envs
+        self.environment = environments.get(env_name)
+        if config.use_dep and not self.environment.has_dep_sensor:
+            raise ValueError(
+                f"use_dep=true needs a DEP sensor, and {env_name} declares none (DEP drives "
+                "arm_suite's muscles from their lengths); set use_dep=false"
+            )
         self.envs = make_envs(
-            env_name, seed, w, config.time_limit, target_distribution=config.target_distribution
+            env_name, seed, w, config.time_limit, **self.environment.overrides("train", config)
         )
-        self.obs_dim = arm_suite.POLICY_SIZE
-        self.learner = init_learner(jax.random.PRNGKey(self.seed), self.obs_dim, ACTION_DIM, mpo)
+        self.interface = self.environment.interface(self.envs[0])
+        self.obs_dim, self.action_dim = self.interface.obs_dim, self.interface.action_dim
+        if config.use_dep and self.interface.dep_dim != self.action_dim:
+            raise ValueError(
+                f"DEP emits one action per sensor: {env_name}'s DEP sensor has "
+                f"{self.interface.dep_dim} values for {self.action_dim} actions"
+            )
+        self.learner = init_learner(
+            jax.random.PRNGKey(self.seed), self.obs_dim, self.action_dim, mpo
+        )
         self._round = make_update_round(mpo)
         self.normalizer = MeanStd(self.obs_dim, mpo.obs_std_floor)
         self.replay = Replay(
@@ -74,12 +80,13 @@ class Trainer:
             n_step=mpo.n_step,
             discount=mpo.discount,
             obs_dim=self.obs_dim,
-            act_dim=ACTION_DIM,
+            act_dim=self.action_dim,
             num_envs=w,
             seed=self.seed,
         )
         self.rng = np.random.default_rng(self.seed)
-        self.dep = DEP(config.dep, num_envs=w, num_inputs=ACTION_DIM)
+        # Built even when unused, so that every run's checkpoint holds the same parts.
+        self.dep = DEP(config.dep, num_envs=w, num_inputs=self.action_dim)
         self.schedule = DEPSchedule(config.dep, mpo.steps_before_batches, rng=self.rng, num_envs=w)
         self.steps = self.updates = self.episodes = self.last_update_step = 0
         self.metrics = {}
@@ -89,9 +96,18 @@ class Trainer:
         self._finished = []  # (return, success, length) of training episodes since the last drain
 
     # ----------------------------------------------------------------------------- acting
+    def _observe(self, observation, i, obs, sensor):
+        """Writes env i's policy observation (and DEP sensor) into rows i of obs (and sensor)."""
+        obs[i] = self.interface.observation(observation)
+        if sensor is not None:
+            sensor[i] = self.interface.dep_sensor(observation)
+
     def _reset_all(self):
-        signals = np.stack([env.reset().observation["signals"] for env in self.envs])
-        self._signals = signals
+        w = len(self.envs)
+        self._obs = np.zeros((w, self.obs_dim), np.float32)
+        self._sensor = np.zeros((w, self.interface.dep_dim)) if self.config.use_dep else None
+        for i, env in enumerate(self.envs):
+            self._observe(env.reset().observation, i, self._obs, self._sensor)
         self._ep_return = np.zeros(len(self.envs))
         self._ep_length = np.zeros(len(self.envs), int)
 
@@ -119,7 +135,8 @@ class Trainer:
         if use_dep.all():
             return dep_actions
         if warmup and not self.config.use_dep:
-            return self.rng.uniform(-1, 1, (w, ACTION_DIM)).astype(np.float32)  # Tonic's warm-up
+            # Tonic's warm-up
+            return self.rng.uniform(-1, 1, (w, self.action_dim)).astype(np.float32)
         actions = self.policy(obs, deterministic=False)
         if use_dep.any():
             actions = np.where(use_dep[:, None], dep_actions, actions)
@@ -128,36 +145,35 @@ class Trainer:
     def step(self):
         """One lockstep iteration: W env steps, replay insertion, and an update round if due."""
         t0 = time.perf_counter()
-        obs = self._signals[:, : arm_suite.POLICY_SIZE].astype(np.float32)
-        lengths = self._signals[:, arm_suite.SIGNAL_SLICES["muscle_length"]]
-        actions = self._act(obs, lengths)
-        commands = to_env_action(actions)
+        obs = self._obs
+        actions = self._act(obs, self._sensor)
+        commands = self.interface.action_map(actions)
         t1 = time.perf_counter()
         w = len(self.envs)
-        next_signals = np.empty_like(self._signals)
+        next_obs = np.empty_like(obs)
+        next_sensor = None if self._sensor is None else np.empty_like(self._sensor)
         rewards, terminated, last = np.zeros(w), np.zeros(w, bool), np.zeros(w, bool)
-        reset_signals = {}
+        reset_obs = {}
         for i, env in enumerate(self.envs):
             ts = env.step(commands[i])
-            next_signals[i] = ts.observation["signals"]
+            self._observe(ts.observation, i, next_obs, next_sensor)
             rewards[i] = ts.reward
             if ts.last():
                 last[i], terminated[i] = True, ts.discount == 0.0
-                reset_signals[i] = env.reset().observation["signals"]
+                reset_obs[i] = env.reset().observation
         t2 = time.perf_counter()
-        next_obs = next_signals[:, : arm_suite.POLICY_SIZE].astype(np.float32)
         self.replay.add(obs, actions, rewards, next_obs, terminated, last & ~terminated)
         self.normalizer.record(obs)
         self._ep_return += rewards
         self._ep_length += 1
-        for i, signals in reset_signals.items():
+        for i, observation in reset_obs.items():
             self._finished.append(
                 (self._ep_return[i], bool(terminated[i]), int(self._ep_length[i]))
             )
             self._ep_return[i], self._ep_length[i] = 0.0, 0
-            next_signals[i] = signals
-        self.episodes += len(reset_signals)
-        self._signals = next_signals
+            self._observe(observation, i, next_obs, next_sensor)
+        self.episodes += len(reset_obs)
+        self._obs, self._sensor = next_obs, next_sensor
         self.steps += w
         self.timers["acting"] += (t1 - t0) + (time.perf_counter() - t2)
         self.timers["simulation"] += t2 - t1
@@ -196,15 +212,17 @@ class Trainer:
         """Greedy (policy mean, no DEP) episodes on random training targets, or on the paper's
         fixed evaluation target if `fixed_target`.
 
-        Returns dict(return, success (fraction), length (control steps)), means over episodes.
+        Returns dict(return, success (fraction, None for environments without a success
+        notion), length (control steps)), means over episodes; None if `fixed_target` and the
+        environment has no fixed target (only arm_suite cells have one).
         """
+        if fixed_target and envs is None and not self.environment.has_fixed_target:
+            return None
         if envs is None:
             attribute = "_fixed_target_envs" if fixed_target else "_eval_envs"
             if not hasattr(self, attribute):
-                overrides = (
-                    dict(evaluation=True)
-                    if fixed_target
-                    else dict(target_distribution=self.config.target_distribution)
+                overrides = self.environment.overrides(
+                    "fixed_target" if fixed_target else "eval", self.config
                 )
                 setattr(
                     self,
@@ -220,10 +238,11 @@ class Trainer:
                 )
             envs = getattr(self, attribute)
         results = run_greedy_episodes(
-            envs, lambda obs: self.policy(obs, deterministic=True), num_episodes
+            envs, lambda obs: self.policy(obs, deterministic=True), num_episodes, self.interface
         )
         returns, successes, lengths = (np.array(x, float) for x in zip(*results))
-        return {"return": returns.mean(), "success": successes.mean(), "length": lengths.mean()}
+        success = successes.mean() if self.environment.has_fixed_target else None
+        return {"return": returns.mean(), "success": success, "length": lengths.mean()}
 
     # ------------------------------------------------------------------------ checkpoints
     def state_arrays(self):
@@ -246,7 +265,9 @@ class Trainer:
             last_update_step=self.last_update_step,
             timers=self.timers,
             rng=self.rng.bit_generator.state,
-            env_random_states=[_random_state_to_json(e.random_state) for e in self.envs],
+            env_random_states=[
+                _random_state_to_json(environments.random_state(e)) for e in self.envs
+            ],
         )
 
     def load_state(self, arrays, meta):
@@ -267,39 +288,40 @@ class Trainer:
         self.timers = dict(meta["timers"])
         self.rng.bit_generator.state = meta["rng"]
         for env, state in zip(self.envs, meta["env_random_states"]):
-            env.random_state.set_state(_random_state_from_json(state))
+            environments.random_state(env).set_state(_random_state_from_json(state))
         self._actor = acting.numpy_actor_params(self.learner)
         self._reset_all()
 
 
-def run_greedy_episodes(envs, policy, num_episodes):
+def run_greedy_episodes(envs, policy, num_episodes, interface):
     """Runs `num_episodes` episodes over `envs` in lockstep with a batched policy.
 
     Args:
-      envs: flat-observation arm_suite environments.
-      policy: callable(obs (N, obs_dim) float32) -> actions (N, 6) in [-1, 1].
-    Returns a list of (return, success, length in control steps).
+      envs: environments of one kind (`make_envs`).
+      policy: callable(obs (N, obs_dim) float32) -> actions (N, A) in [-1, 1].
+      interface: their `agents.environments.Interface` (observation and action maps).
+    Returns a list of (return, terminated (arm_suite: success), length in control steps).
     """
     results = []
     active = list(range(min(len(envs), num_episodes)))
     started = len(active)
-    signals = {i: envs[i].reset().observation["signals"] for i in active}
+    obs = {i: interface.observation(envs[i].reset().observation) for i in active}
     ret = {i: 0.0 for i in active}
     length = {i: 0 for i in active}
     while active:
-        obs = np.stack([signals[i][: arm_suite.POLICY_SIZE] for i in active]).astype(np.float32)
-        commands = to_env_action(policy(obs))
+        commands = interface.action_map(policy(np.stack([obs[i] for i in active])))
         still = []
         for row, i in enumerate(active):
             ts = envs[i].step(commands[row])
             ret[i] += ts.reward
             length[i] += 1
-            signals[i] = ts.observation["signals"]
+            obs[i] = interface.observation(ts.observation)
             if ts.last():
                 results.append((ret[i], ts.discount == 0.0, length[i]))
                 if started < num_episodes:
                     started += 1
-                    signals[i], ret[i], length[i] = envs[i].reset().observation["signals"], 0.0, 0
+                    obs[i] = interface.observation(envs[i].reset().observation)
+                    ret[i], length[i] = 0.0, 0
                     still.append(i)
             else:
                 still.append(i)

@@ -8,6 +8,7 @@ import zipfile
 import numpy as np
 
 from agents import files
+from agents.environments import ActionMap
 from agents.mpo import acting
 
 POLICY_FILE = "policy.npz"
@@ -22,6 +23,8 @@ def save_policy(path, trainer):
         "std_min": np.float32(trainer.config.mpo.std_min),
         "std_max": np.float32(trainer.config.mpo.std_max),
         "steps": np.int64(trainer.steps),
+        "action_minimum": trainer.interface.action_map.minimum,
+        "action_maximum": trainer.interface.action_map.maximum,
     }
     for i, (w, b) in enumerate(actor["hidden"]):
         arrays[f"hidden_{i}_w"], arrays[f"hidden_{i}_b"] = w, b
@@ -41,9 +44,12 @@ def save_policy(path, trainer):
 
 
 class LoadedPolicy:
-    """A trained actor: `policy(obs (N, obs_dim), deterministic=True, rng=None) -> (N, 6)` muscle
-    commands in [0, 1]. `deterministic` acts with the Gaussian mean; otherwise samples with
-    `rng` (a np.random.Generator)."""
+    """A trained actor: `policy(obs (N, obs_dim), deterministic=True, rng=None) -> (N, A)`
+    environment actions in the action spec's [minimum, maximum] (arm_suite: muscle commands in
+    [0, 1]). `obs` is the environment's policy observation
+    (`agents.environments.get(env_name).interface(env).observation`; for arm_suite also
+    `arm_suite.policy_observation`). `deterministic` acts with the Gaussian mean; otherwise
+    samples with `rng` (a np.random.Generator)."""
 
     def __init__(self, arrays, env_name, seed, steps):
         hidden, i = [], 0
@@ -59,9 +65,15 @@ class LoadedPolicy:
         self._std_range = (float(arrays["std_min"]), float(arrays["std_max"]))
         self.env_name, self.seed, self.steps = env_name, seed, steps
         self.obs_dim = int(self._obs_mean.shape[0])
+        self.action_dim = int(self._params["mean"][1].shape[0])
+        # Policies saved before the bounds were recorded all come from arm_suite's [0, 1] box.
+        self.action_map = ActionMap(
+            arrays.get("action_minimum", np.zeros(self.action_dim)),
+            arrays.get("action_maximum", np.ones(self.action_dim)),
+        )
 
     def mean_std(self, obs):
-        """Gaussian (mean, std) in agent space [-1, 1], each (N, 6)."""
+        """Gaussian (mean, std) in agent space [-1, 1], each (N, A)."""
         obs = np.asarray(obs, np.float32)
         if obs.ndim != 2 or obs.shape[1] != self.obs_dim:
             raise ValueError(f"obs must have shape (N, {self.obs_dim}), got {obs.shape}")
@@ -72,10 +84,10 @@ class LoadedPolicy:
     def __call__(self, obs, deterministic=True, rng=None):
         mean, std = self.mean_std(obs)
         if deterministic:
-            return acting.to_env_action(mean)
+            return self.action_map(mean)
         if rng is None:
             raise ValueError("sampling (deterministic=False) needs rng, a np.random.Generator")
-        return acting.to_env_action(acting.sample(mean, std, rng))
+        return self.action_map(acting.sample(mean, std, rng))
 
 
 def load_policy(workdir):

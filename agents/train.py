@@ -1,9 +1,16 @@
-r"""Train one MPO+DEP agent on one arm_suite cell, resumably.
+r"""Train one MPO+DEP agent on one arm_suite cell, or an MPO agent on a dm_control suite task,
+resumably.
 
   python -m agents.train --env baseline_pos_id2 --workdir runs/b2 --preset study
   python -m agents.train --workdir runs/b2          # resume after a kill
   python -m agents.train --env hybrid_pos_vel_id4 --workdir runs/h4 --preset paper \
       --set mpo.batch_size=128 --set num_envs=20
+  python -m agents.train --env dm_control/cartpole-balance --workdir runs/cp --preset paper \
+      --set time_limit=10 --set num_envs=1 --set mpo.steps_before_batches=10000
+
+Environments other than arm_suite cells (see agents.environments) train without DEP (Tonic's
+uniform warm-up) and have no fixed-target evaluation: their log leaves the success,
+target_success and converged columns empty, and such a run never records convergence.
 
 The workdir holds config.json (the run's full configuration), log.csv (one row per
 evaluation), checkpoints/ (atomic; the newest two kept), policy.npz (the latest actor, for
@@ -23,9 +30,9 @@ from absl import app
 from absl import flags
 import numpy as np
 
-import arm_suite
 from agents import checkpoint as ckpt
 from agents import cli
+from agents import environments
 from agents import files
 from agents import policy as policy_lib
 from agents.config import TrainConfig, apply_overrides, describe_fields
@@ -151,13 +158,22 @@ def _resolve(workdir, env=None, seed=None, preset=None, overrides=()):
         run = (saved["env"], saved["seed"], saved["preset"], saved["overrides"], config)
         return run, pending
     if env is None:
+        arm, suite_task = environments.example_names()
         raise ValueError(
-            f"{workdir} holds no run yet: give --env (one of arm_suite.ALL, e.g. "
-            f"{arm_suite.ALL[0]!r})"
+            f"{workdir} holds no run yet: give --env (an arm_suite cell, e.g. {arm!r}, or a "
+            f"dm_control suite task, e.g. {suite_task!r})"
         )
-    arm_suite.parse_name(env)
+    environment = environments.get(env)
     preset = preset or "study"
     config = apply_overrides(get_preset(preset), list(overrides))
+    if not environment.has_dep_sensor:
+        # The presets ask for DEP (the paper's arm); elsewhere it is off unless asked for.
+        if config.use_dep and any(o.split("=", 1)[0].strip() == "use_dep" for o in overrides):
+            raise ValueError(
+                f"use_dep=true needs a DEP sensor, and {env} declares none (DEP drives "
+                "arm_suite's muscles from their lengths); drop --set use_dep=true"
+            )
+        config = dataclasses.replace(config, use_dep=False)
     seed = check_seed(0 if seed is None else seed)
     pending = dict(
         env=env, seed=seed, preset=preset, overrides=list(overrides), config=config.to_dict()
@@ -399,7 +415,7 @@ def _train_locked(workdir, env, seed, preset, overrides, progress, on_iteration)
     def evaluate_and_log():
         episodes = trainer.drain_episodes()
         evaluation = trainer.evaluate(config.eval_episodes)
-        on_target = trainer.evaluate(config.eval_episodes, fixed_target=True)
+        on_target = trainer.evaluate(config.eval_episodes, fixed_target=True)  # None: no target
         timers = trainer.timers
         busy = max(sum(timers.values()), 1e-9)
         elapsed = time.perf_counter() - start
@@ -413,7 +429,7 @@ def _train_locked(workdir, env, seed, preset, overrides, progress, on_iteration)
             eval_return=evaluation["return"],
             eval_success=evaluation["success"],
             eval_length=evaluation["length"],
-            target_success=on_target["success"],
+            target_success=None if on_target is None else on_target["success"],
             learner_share=timers["learner"] / busy,
             acting_share=timers["acting"] / busy,
             simulation_share=timers["simulation"] / busy,
@@ -421,22 +437,23 @@ def _train_locked(workdir, env, seed, preset, overrides, progress, on_iteration)
         )
         if episodes:
             returns, successes, lengths = (np.array(x, float) for x in zip(*episodes))
-            row.update(
-                train_return=returns.mean(),
-                train_success=successes.mean(),
-                train_length=lengths.mean(),
+            row.update(train_return=returns.mean(), train_length=lengths.mean())
+            if on_target is not None:  # only arm_suite's episodes end in success
+                row["train_success"] = successes.mean()
+        if on_target is not None:  # convergence needs the fixed target (arm_suite only)
+            row["converged"] = int(
+                convergence(log.rows + [row], config.converge_success, config.converge_consecutive)
+                is not None
             )
-        row["converged"] = int(
-            convergence(log.rows + [row], config.converge_success, config.converge_consecutive)
-            is not None
-        )
         log.write({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()})
         if bar is not None:
-            bar.set_postfix(
-                eval_success=f"{evaluation['success']:.2f}",
-                target=f"{on_target['success']:.2f}",
-                ret=f"{evaluation['return']:.1f}",
-            )
+            shown = dict(ret=f"{evaluation['return']:.1f}")
+            if on_target is not None:
+                shown.update(
+                    eval_success=f"{evaluation['success']:.2f}",
+                    target=f"{on_target['success']:.2f}",
+                )
+            bar.set_postfix(**shown)
         return row
 
     def converged_row():
@@ -524,7 +541,12 @@ def _define_flags():
     """Defined by main() only (see `agents.cli.run`)."""
     if "workdir" in FLAGS:
         return
-    flags.DEFINE_string("env", None, f"arm_suite environment, e.g. {arm_suite.ALL[0]}")
+    flags.DEFINE_string(
+        "env",
+        None,
+        "environment: an arm_suite cell (e.g. baseline_pos_id2) or a dm_control suite task "
+        "dm_control/<domain>-<task> (e.g. dm_control/cartpole-balance)",
+    )
     flags.DEFINE_integer("seed", None, "random seed (default 0 for a new run)")
     flags.DEFINE_string("workdir", None, "run directory (config, logs, checkpoints)")
     flags.DEFINE_enum("preset", None, sorted(PRESETS), "training budget (default study)")

@@ -13,6 +13,7 @@ import csv
 import os
 import time
 
+from agents import environments
 from agents import train as train_lib
 from agents.loop import make_envs, run_greedy_episodes
 from agents.policy import load_policy
@@ -39,8 +40,11 @@ def main():
     wall = time.perf_counter() - start
     policy = load_policy(args.workdir)
     envs = make_envs(args.env, seed=args.seed + 999, count=10, time_limit=3.0)
+    interface = environments.get(args.env).interface(envs[0])
     # run_greedy_episodes maps agent actions to commands itself: give it the policy mean.
-    results = run_greedy_episodes(envs, lambda obs: policy.mean_std(obs)[0], args.episodes)
+    results = run_greedy_episodes(
+        envs, lambda obs: policy.mean_std(obs)[0], args.episodes, interface
+    )
     success = sum(r[1] for r in results) / len(results)
     length = sum(r[2] for r in results) / len(results)
     print(
