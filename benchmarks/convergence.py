@@ -110,6 +110,13 @@ def _fmt(value, spec=".2f"):
     return format(value, spec)
 
 
+def _label(workdir):
+    """A short run name: the workdir's last component, or its parent's for study jobs."""
+    parts = os.path.normpath(workdir).split(os.sep)
+    name = parts[-2] if parts[-1].startswith("seed_") and len(parts) > 1 else parts[-1]
+    return name[:20]
+
+
 def print_table(rows):
     header = (
         f"{'run':20s} {'cell':40s} {'seed':>4s} {'conv':>5s} {'steps':>9s} {'wall min':>8s} "
@@ -123,7 +130,7 @@ def print_table(rows):
         cpu = row["converged_cpu_s"] if row["converged"] else row["cpu_s"]
         metrics = "  ".join(f"{_fmt(row[m]):>7s} ({_paper(m, row['cell']):>6s})" for m in METRICS)
         print(
-            f"{os.path.basename(row['workdir'].rstrip('/'))[:20]:20s} "
+            f"{_label(row['workdir']):20s} "
             f"{row['cell']:40s} {row['seed']!s:>4s} {conv:>5s} {_fmt(at, 'd'):>9s} "
             f"{_fmt(wall and wall / 60, '.1f'):>8s} {_fmt(cpu and cpu / 60, '.1f'):>8s} "
             f"{_fmt(row['target_success']):>6s}  {metrics}"
@@ -133,7 +140,9 @@ def print_table(rows):
 
 def print_cost(rows):
     """The full study's core-hours, extrapolated from the panel's CPU time per job."""
-    spent = [r["converged_cpu_s"] or r["cpu_s"] for r in rows if r["converged"]]
+    # A job's whole CPU time (warm-up, learning, the margin after convergence), not only the
+    # time to convergence: that is what the study pays.
+    spent = [r["cpu_s"] for r in rows if r["converged"] and r["finished"] and r["cpu_s"]]
     if not spent:
         print("cost: no panel job converged, nothing to extrapolate from")
         return
@@ -143,7 +152,7 @@ def print_cost(rows):
         f"cost (EXTRAPOLATED from {len(spent)} converged panel job(s), mean {per_job_h:.2f} "
         f"core-hours each): 48 cells x 3 seeds = {total:.0f} core-hours = "
         f"{total / 2:.0f} h on a 2-core laptop, {total / 16:.1f} h on a 16-core workstation "
-        "(one single-threaded job per core)"
+        "(one single-threaded job per core); optimistic while any cell has not converged"
     )
 
 

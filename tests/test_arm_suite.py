@@ -297,12 +297,14 @@ def test_position_tolerance_override_in_metres():
     assert env.task.position_tolerance == 0.2
 
 
-def test_import_has_no_side_effects():
+def test_import_parses_no_flags_and_leaves_gl_alone_with_a_display():
     import subprocess
     import sys
 
+    # With a display the user's windowed default stays; headless is tested below.
     code = (
-        'import os; os.environ.pop("MUJOCO_GL", None); import arm_suite; '
+        'import os; os.environ.pop("MUJOCO_GL", None); os.environ["DISPLAY"] = ":0"; '
+        "import arm_suite; "
         "from absl import flags; assert not flags.FLAGS.is_parsed(); "
         'assert "MUJOCO_GL" not in os.environ'
     )
