@@ -13,12 +13,12 @@ paper's values. Ends with the full study's cost extrapolated from the panel's pe
 
 import argparse
 import csv
-import json
 import os
 
 import numpy as np
 
 import arm_suite
+from agents.files import read_json
 from agents.train import convergence
 from analysis import paper
 
@@ -33,14 +33,6 @@ PANEL = (
 METRICS = ("p_line", "v_bell", "u_triphasic")
 
 
-def _read_json(path):
-    try:
-        with open(path) as f:
-            return json.load(f)
-    except (OSError, ValueError):
-        return None
-
-
 def _number(value):
     """A metric value as a float (dict-valued readings give their 'value'), NaN if absent."""
     if isinstance(value, dict):
@@ -53,9 +45,9 @@ def _number(value):
 
 def job_row(workdir):
     """One run directory's convergence and metrics as a dict (None where not measured)."""
-    config = _read_json(os.path.join(workdir, "config.json")) or {}
-    summary = _read_json(os.path.join(workdir, "summary.json")) or {}
-    metrics = _read_json(os.path.join(workdir, "evaluation", "metrics.json")) or {}
+    config = read_json(os.path.join(workdir, "config.json")) or {}
+    summary = read_json(os.path.join(workdir, "summary.json")) or {}
+    metrics = read_json(os.path.join(workdir, "evaluation", "metrics.json")) or {}
     row = dict(
         workdir=workdir,
         cell=config.get("env", summary.get("env")),

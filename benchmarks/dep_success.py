@@ -15,15 +15,9 @@ import numpy as np
 
 from agents.loop import Trainer
 from agents.presets import get_preset
+from convergence import PANEL  # benchmarks/ is the script directory
 
-DEFAULT_CELLS = (
-    "baseline_pos_id2",
-    "baseline_pos_vel_id2",
-    "baseline_pos_vel_acc_id3",
-    "execution_noise_pos_vel_id4",
-    "optimality_principles_pos_vel_acc_id5",
-    "hybrid_pos_vel_acc_id5",
-)
+DEFAULT_CELLS = PANEL  # the convergence panel spans the difficulty
 
 
 def dep_success(cell, distribution, steps, seed):
