@@ -441,10 +441,11 @@ def _train_locked(workdir, env, seed, preset, overrides, progress, on_iteration)
             if on_target is not None:  # only arm_suite's episodes end in success
                 row["train_success"] = successes.mean()
         if on_target is not None:  # convergence needs the fixed target (arm_suite only)
-            row["converged"] = int(
-                convergence(log.rows + [row], config.converge_success, config.converge_consecutive)
-                is not None
-            )
+            if converged[0] is None:  # the first converged row stays the converged row
+                converged[0] = convergence(
+                    log.rows + [row], config.converge_success, config.converge_consecutive
+                )
+            row["converged"] = int(converged[0] is not None)
         log.write({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()})
         if bar is not None:
             shown = dict(ret=f"{evaluation['return']:.1f}")
@@ -456,11 +457,12 @@ def _train_locked(workdir, env, seed, preset, overrides, progress, on_iteration)
             bar.set_postfix(**shown)
         return row
 
-    def converged_row():
-        return convergence(log.rows, config.converge_success, config.converge_consecutive)
+    # The converged log row (or None), computed when the log changes rather than scanned on
+    # every lockstep iteration.
+    converged = [convergence(log.rows, config.converge_success, config.converge_consecutive)]
 
     def stop_early():
-        row = converged_row()
+        row = converged[0]
         return (
             config.stop_after_converged > 0
             and row is not None
@@ -491,9 +493,7 @@ def _train_locked(workdir, env, seed, preset, overrides, progress, on_iteration)
                     f"saved); resume with --workdir {workdir}",
                     _STOP["signal"],
                 )
-        if last_row.get("step") != trainer.steps and not (
-            log.rows and int(float(log.rows[-1]["step"])) == trainer.steps
-        ):
+        if not (log.rows and int(float(log.rows[-1]["step"])) == trainer.steps):
             last_row = evaluate_and_log()
         if saved[0] != trainer.steps:  # the final step is saved once
             save()
@@ -502,7 +502,7 @@ def _train_locked(workdir, env, seed, preset, overrides, progress, on_iteration)
             bar.close()
     if not last_row and log.rows:
         last_row = log.rows[-1]
-    done = converged_row()
+    done = converged[0]
     summary = dict(
         env=env,
         seed=seed,

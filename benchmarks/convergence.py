@@ -12,14 +12,13 @@ paper's values. Ends with the full study's cost extrapolated from the panel's pe
 """
 
 import argparse
-import csv
 import os
 
 import numpy as np
 
 import arm_suite
 from agents.files import read_json
-from agents.train import convergence
+from agents.train import convergence, read_log
 from analysis import paper
 
 PANEL = (
@@ -64,27 +63,23 @@ def job_row(workdir):
     )
     for name in METRICS:
         row[name] = _number(metrics.get(name)) if metrics else float("nan")
-    if not summary:  # still running or killed: read progress from the log
-        log = os.path.join(workdir, "log.csv")
-        if os.path.exists(log):
-            with open(log, newline="") as f:
-                rows = list(csv.DictReader(f))
-            if rows:
-                done = convergence(rows)
-                last = rows[-1]
-                row.update(
-                    steps=int(float(last["step"])),
-                    wall_s=float(last["wall_s"]),
-                    cpu_s=float(last.get("cpu_s") or "nan"),
-                )
-                row["target_success"] = float(rows[-1].get("target_success") or "nan")
-                if done is not None:
-                    row.update(
-                        converged=True,
-                        converged_step=int(float(done["step"])),
-                        converged_wall_s=float(done["wall_s"]),
-                        converged_cpu_s=float(done.get("cpu_s") or "nan"),
-                    )
+    rows = [] if summary else read_log(os.path.join(workdir, "log.csv"))
+    if rows:  # still running or killed: read progress from the log
+        done = convergence(rows)
+        last = rows[-1]
+        row.update(
+            steps=int(float(last["step"])),
+            wall_s=float(last["wall_s"]),
+            cpu_s=float(last.get("cpu_s") or "nan"),
+            target_success=float(last.get("target_success") or "nan"),
+        )
+        if done is not None:
+            row.update(
+                converged=True,
+                converged_step=int(float(done["step"])),
+                converged_wall_s=float(done["wall_s"]),
+                converged_cpu_s=float(done.get("cpu_s") or "nan"),
+            )
     return row
 
 
