@@ -41,13 +41,34 @@ def dep_success(cell, distribution, steps, seed):
     return successes.mean() if len(successes) else float("nan"), len(successes), rate
 
 
+def target_distances(distribution, count=2000, seed=0):
+    """Distances (m) of `count` training targets from the start hand."""
+    import arm_suite
+
+    task = arm_suite.load(DEFAULT_CELLS[0], target_distribution=distribution).task
+    rs = np.random.RandomState(seed)
+    targets = np.array([task.sample_target(rs)[:2] for _ in range(count)])
+    return np.hypot(*(targets - np.array(arm_suite.START_HAND)).T)
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cells", default=",".join(DEFAULT_CELLS))
     parser.add_argument("--distributions", default="box,joint")
     parser.add_argument("--steps", type=int, default=100_000)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--distances", action="store_true", help="only print target-distance percentiles"
+    )
     args = parser.parse_args()
+    if args.distances:
+        for distribution in args.distributions.split(","):
+            p10, p50, p90 = np.percentile(target_distances(distribution), [10, 50, 90])
+            print(
+                f"{distribution}: distance from the start hand, percentiles 10/50/90 (m): "
+                f"{p10:.2f} / {p50:.2f} / {p90:.2f}"
+            )
+        return
     print(f"{'cell':42s} {'targets':8s} {'success':>8s} {'episodes':>9s} {'steps/s':>8s}")
     for cell in args.cells.split(","):
         for distribution in args.distributions.split(","):
