@@ -122,6 +122,34 @@ def test_critic_split_first_layer_equals_concat_mlp():
     )
 
 
+def test_per_sample_critic_scoring_equals_one_shot_scoring():
+    key = jax.random.PRNGKey(2)
+    params = networks.init_critic(key, OBS, ACT, (16, 16))
+    mean, std = jnp.arange(OBS) * 0.1, jnp.full((OBS,), 2.0)
+    obs = jax.random.normal(key, (5, OBS))
+    act = jax.random.normal(jax.random.PRNGKey(3), (7, 5, ACT))
+    one_shot = networks.critic_apply(params, mean, std, obs, act)
+    for chunked in (True, False):
+        scored = jax.jit(functools.partial(networks.critic_apply_samples, chunked=chunked))(
+            params, mean, std, obs, act
+        )
+        assert scored.shape == (7, 5)
+        np.testing.assert_allclose(scored, one_shot, rtol=1e-6, atol=1e-6)
+
+
+def test_box_muller_samples_are_standard_normal():
+    z = np.asarray(learning.standard_normal(jax.random.PRNGKey(4), (20, 511, 3)))
+    assert z.shape == (20, 511, 3) and np.isfinite(z).all()
+    flat = z.ravel()
+    # 30,660 samples: the standard errors of the mean and std are about 0.006 and 0.004.
+    assert abs(flat.mean()) < 0.03 and abs(flat.std() - 1.0) < 0.02
+    for q, expected in ((0.025, -1.96), (0.5, 0.0), (0.975, 1.96)):
+        assert np.quantile(flat, q) == pytest.approx(expected, abs=0.05)
+    # The two halves of the transform (cos and sin) are uncorrelated.
+    assert abs(np.corrcoef(flat[: flat.size // 2], flat[flat.size // 2 :])[0, 1]) < 0.03
+    assert not np.array_equal(z, learning.standard_normal(jax.random.PRNGKey(5), (20, 511, 3)))
+
+
 def test_actor_std_is_clamped():
     params = networks.init_actor(jax.random.PRNGKey(0), OBS, ACT, (16,))
     params["std"]["b"] = jnp.array([-50.0, 50.0])

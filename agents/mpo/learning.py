@@ -98,8 +98,25 @@ def _sample_target_actions(state: LearnerState, key, obs, config: MPOConfig):
         config.std_min,
         config.std_max,
     )
-    noise = jax.random.normal(key, (config.num_samples,) + mean.shape, mean.dtype)
+    noise = standard_normal(key, (config.num_samples,) + mean.shape, mean.dtype)
     return mean + std * noise, mean, std
+
+
+def standard_normal(key, shape, dtype=jnp.float32):
+    """N(0, 1) samples of `shape` by the Box-Muller transform of threefry uniforms.
+
+    Same distribution as `jax.random.normal` (whose inverse-erf transform costs more than the
+    random bits on a CPU): 2.4x faster for the 61,440 samples of one update, where sampling
+    was ~40 % of an update at the study preset's sizes (BUILD_NOTES.md, "Learner speed").
+    Uniforms on [2^-126, 1) keep log finite; their 23-bit resolution bounds |z| at 5.6.
+    """
+    size = int(np.prod(shape))
+    pairs = (size + 1) // 2
+    u = jax.random.uniform(key, (2, pairs), dtype, minval=jnp.finfo(dtype).tiny)
+    radius = jnp.sqrt(-2.0 * jnp.log(u[0]))
+    angle = (2.0 * jnp.pi) * u[1]
+    z = jnp.concatenate([radius * jnp.cos(angle), radius * jnp.sin(angle)])
+    return z[:size].reshape(shape)
 
 
 def sgd_step(
@@ -119,7 +136,7 @@ def sgd_step(
     # one (N, 2B) evaluation is exactly Tonic's two separate evaluations, in one matmul chain.
     both_obs = jnp.concatenate([next_obs, obs], axis=0)
     actions, target_mean, target_std = _sample_target_actions(state, k_samples, both_obs, config)
-    target_q = networks.critic_apply(
+    target_q = networks.critic_apply_samples(
         state.target_critic_params, state.obs_mean, state.obs_std, both_obs, actions
     )  # (N, 2B)
     next_q, q_samples = target_q[:, :batch_size], target_q[:, batch_size:]

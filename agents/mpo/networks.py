@@ -97,3 +97,30 @@ def critic_apply(params: Params, obs_mean, obs_std, obs, action) -> jnp.ndarray:
     x = jax.nn.relu(x + action @ first["w"][obs_dim:])
     x = _torso(params, x, start=1)
     return (x @ params["value"]["w"] + params["value"]["b"])[..., 0]
+
+
+def critic_apply_samples(params: Params, obs_mean, obs_std, obs, actions, chunked=None):
+    """Q of N sampled actions per state: obs (B, obs_dim), actions (N, B, act_dim) -> (N, B).
+
+    Equal to `critic_apply(params, ..., obs, actions)`. On a CPU the samples are scored one
+    at a time (`lax.map`): each sample's (B, H) activations then stay in the core's cache,
+    where the one-shot (N * B, H) activations stream through memory; measured 1.9x faster for
+    N=20, 2B=512, H=128 on one core (BUILD_NOTES.md, "Learner speed"), with identical values.
+    Accelerators keep the one-shot form (chunked=None picks by the default backend).
+    """
+    if chunked is None:
+        chunked = jax.default_backend() == "cpu"
+    if not chunked:
+        return critic_apply(params, obs_mean, obs_std, obs, actions)
+    # The obs term of the first layer is shared by every sample: computed once, outside the map.
+    obs = normalize(obs, obs_mean, obs_std)
+    first = params["hidden_0"]
+    obs_dim = obs.shape[-1]
+    obs_term = obs @ first["w"][:obs_dim] + first["b"]
+
+    def score(action):
+        x = jax.nn.relu(obs_term + action @ first["w"][obs_dim:])
+        x = _torso(params, x, start=1)
+        return (x @ params["value"]["w"] + params["value"]["b"])[..., 0]
+
+    return jax.lax.map(score, actions)
