@@ -16,19 +16,15 @@ import numpy as np
 import arm_suite
 from agents.files import read_json
 from analysis import figures, table
+from analysis.evaluate import NUMERIC_KEYS
 
 SETTINGS_FILE = "study.json"
 """The study directory's settings (written by study.run; the report names its preset)."""
 
-AGG_METRICS = (
-    "p_line",
-    "v_bell",
-    "v_bell_margin",
-    "u_triphasic",
-    "u_triphasic_pairs",
-    "movement_time",
-    "success_rate",
-)
+# The numeric metrics of one agent (analysis.evaluate), averaged over seeds. An agent's own
+# movement_time_std is left out: "<metric>_std" here names the spread over seeds, and the seed
+# spread of movement_time would otherwise overwrite it.
+AGG_METRICS = tuple(k for k in NUMERIC_KEYS if k != "movement_time_std")
 
 LEARNED_SUCCESS = 0.5
 """A job whose evaluation success rate is below this is reported as not having learned."""

@@ -14,7 +14,9 @@ XLA_FLAGS="--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1" ta
 """
 
 import argparse
+import json
 import os
+import subprocess
 import sys
 import time
 
@@ -169,6 +171,35 @@ def measure_training_loop(
     )
 
 
+SINGLE_THREADED = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
+
+
+def _worker(spec):
+    """Child process: prints updates per wall second of one size (spec 'H,iterations,rounds')."""
+    hidden, iterations, rounds = (int(x) for x in spec.split(","))
+    config = MPOConfig(hidden_sizes=(hidden, hidden), batch_iterations=iterations)
+    print(json.dumps(measure_updates_per_second(48, 6, config, rounds)[0]))
+
+
+def measure_core_layouts(config, rounds, cores):
+    """Aggregate updates/s of `cores` single-threaded processes (one pinned per core, all timed
+    at once) and of one process whose XLA uses `cores` threads: the study's local backend runs
+    the first layout (study/backends.py); this says what it gains over the second."""
+    spec = f"{config.hidden_sizes[-1]},{config.batch_iterations},{rounds}"
+    command = [sys.executable, os.path.abspath(__file__), "--worker", spec]
+
+    def run(flags, core):
+        env = dict(os.environ, XLA_FLAGS=flags)
+        pin = [] if core is None else ["--pin", str(core)]
+        return subprocess.Popen(command + pin, env=env, stdout=subprocess.PIPE)
+
+    singles = [run(SINGLE_THREADED, core) for core in range(cores)]
+    aggregate = sum(float(p.communicate()[0]) for p in singles)
+    multi = run(f"--xla_cpu_multi_thread_eigen=true intra_op_parallelism_threads={cores}", None)
+    threaded = float(multi.communicate()[0])
+    return aggregate, threaded
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=5)
@@ -180,7 +211,19 @@ def main():
         help="duration of the timed training loop (0: skip it)",
     )
     parser.add_argument("--act-dim", type=int, default=6)
+    parser.add_argument(
+        "--cores",
+        type=int,
+        default=len(os.sched_getaffinity(0)),
+        help="cores for the all-cores layouts (0: skip them)",
+    )
+    parser.add_argument("--worker", help=argparse.SUPPRESS)
+    parser.add_argument("--pin", type=int, help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.pin is not None:  # before any JAX computation starts its threads
+        os.sched_setaffinity(0, {args.pin})
+    if args.worker:
+        return _worker(args.worker)
     from agents.presets import get_preset
 
     print(f"device: {jax.devices()[0]}; XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}")
@@ -189,7 +232,15 @@ def main():
         ("paper sizes", MPOConfig(), args.rounds),
         ("study sizes", study, args.rounds * 6),
     ):
-        report_learner(name, config, args.obs_dim, args.act_dim, rounds)
+        cpu_rate, bound = report_learner(name, config, args.obs_dim, args.act_dim, rounds)
+        if args.cores > 1:
+            aggregate, threaded = measure_core_layouts(config, rounds, args.cores)
+            print(
+                f"  all {args.cores} cores: {args.cores} single-threaded processes "
+                f"{aggregate:.1f} updates/s in aggregate ({100 * aggregate / (args.cores * bound):.0f} "
+                f"% of {args.cores} x the one-core bound); one {args.cores}-threaded process "
+                f"{threaded:.1f} updates/s: ratio {aggregate / threaded:.2f}"
+            )
     if args.loop_seconds > 0:
         steps_per_s, shares, ratio, dep_rate = measure_training_loop(seconds=args.loop_seconds)
         print(
