@@ -13,6 +13,7 @@ resumes it (see agents.train).
 
 import argparse
 import os
+import sys
 import time
 
 # One core, as the study's jobs run (study/backends.py); must precede the JAX import.
@@ -22,6 +23,8 @@ os.environ.setdefault(
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("MUJOCO_GL", "egl")
 
+# Runnable from a checkout without installing it, like the other benchmarks.
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 from agents import train as train_lib  # noqa: E402
 
 ENV = "dm_control/cartpole-balance"
