@@ -1,7 +1,9 @@
 """The vectorised environment loop: W dm_env environments, one actor, replay, learner.
 
 `Trainer` owns every piece of a run's state and advances it one lockstep iteration (W env
-steps) at a time; `agents.train` decides when to evaluate, log and checkpoint. Acting runs in
+steps) at a time; `agents.train` decides when to evaluate, log and checkpoint. Its checkpoint
+state (`state_arrays`, `state_meta`) resumes the same run exactly on the same machine: in-flight
+episodes are rebuilt by replaying their commands from the episode's start (see `load_state`). Acting runs in
 numpy (measured: a jitted single-state actor call costs 56-61 us, about one env step of
 60-62 us); learning is one jitted
 `lax.scan` round per update. Environments come from `agents.environments` (arm_suite cells,
@@ -48,7 +50,9 @@ def make_envs(env_name, seed, count, time_limit, for_evaluation=False, **overrid
 class Trainer:
     """One agent's training state and its lockstep step.
 
-    Attributes: steps (env steps over all W envs), updates (gradient steps), episodes.
+    Attributes: steps (env steps over all W envs), updates (gradient steps), episodes;
+    resumes (checkpoint resumes this state went through) and resumes_exact (whether each was
+    exact); after `load_state`, resume_exact and resume_problem (None, or why not exact).
     """
 
     def __init__(self, env_name, seed, config: TrainConfig):
@@ -92,8 +96,19 @@ class Trainer:
         self.metrics = {}
         self.timers = dict(learner=0.0, acting=0.0, simulation=0.0)
         self._actor = acting.numpy_actor_params(self.learner)
+        # Per training env, what replays its current episode (`load_state`): the env's random
+        # state just before the reset that began it (RandomState.get_state() tuple) and the env
+        # commands applied since, each (A,) float64 (exact for float32 and float64 commands).
+        self._episode_start = [None] * w
+        self._episode_commands = [[] for _ in range(w)]
         self._reset_all()
         self._finished = []  # (return, success, length) of training episodes since the last drain
+        # Evaluation environments by kind ('eval', 'fixed_target'), made at first use.
+        self._evaluation_envs = {}
+        # Resumes this run's state went through (the checkpoint lineage, not every process
+        # start: a resume whose progress was lost to a kill before its next checkpoint is not
+        # counted), and whether each rebuilt the interrupted state exactly.
+        self.resumes, self.resumes_exact = 0, True
 
     # ----------------------------------------------------------------------------- acting
     def _observe(self, observation, i, obs, sensor):
@@ -107,9 +122,16 @@ class Trainer:
         self._obs = np.zeros((w, self.obs_dim), np.float32)
         self._sensor = np.zeros((w, self.interface.dep_dim)) if self.config.use_dep else None
         for i, env in enumerate(self.envs):
-            self._observe(env.reset().observation, i, self._obs, self._sensor)
+            self._observe(self._begin_episode(i).observation, i, self._obs, self._sensor)
         self._ep_return = np.zeros(len(self.envs))
         self._ep_length = np.zeros(len(self.envs), int)
+
+    def _begin_episode(self, i):
+        """Resets training env i, recording what replays the episode it begins; its TimeStep."""
+        env = self.envs[i]
+        self._episode_start[i] = environments.random_state(env).get_state()
+        self._episode_commands[i] = []
+        return env.reset()
 
     def policy(self, obs, deterministic):
         """Actions in [-1, 1] for obs (N, obs_dim) from the current actor (numpy)."""
@@ -156,11 +178,12 @@ class Trainer:
         reset_obs = {}
         for i, env in enumerate(self.envs):
             ts = env.step(commands[i])
+            self._episode_commands[i].append(np.array(commands[i], np.float64))
             self._observe(ts.observation, i, next_obs, next_sensor)
             rewards[i] = ts.reward
             if ts.last():
                 last[i], terminated[i] = True, ts.discount == 0.0
-                reset_obs[i] = env.reset().observation
+                reset_obs[i] = self._begin_episode(i).observation
         t2 = time.perf_counter()
         self.replay.add(obs, actions, rewards, next_obs, terminated, last & ~terminated)
         self.normalizer.record(obs)
@@ -219,24 +242,10 @@ class Trainer:
         if fixed_target and envs is None and not self.environment.has_fixed_target:
             return None
         if envs is None:
-            attribute = "_fixed_target_envs" if fixed_target else "_eval_envs"
-            if not hasattr(self, attribute):
-                overrides = self.environment.overrides(
-                    "fixed_target" if fixed_target else "eval", self.config
-                )
-                setattr(
-                    self,
-                    attribute,
-                    make_envs(
-                        self.env_name,
-                        self.seed + (7919 if fixed_target else 0),
-                        min(num_episodes, 10),
-                        self.config.time_limit,
-                        for_evaluation=True,
-                        **overrides,
-                    ),
-                )
-            envs = getattr(self, attribute)
+            kind = "fixed_target" if fixed_target else "eval"
+            if kind not in self._evaluation_envs:
+                self._make_evaluation_envs(kind, min(num_episodes, 10))
+            envs = self._evaluation_envs[kind]
         results = run_greedy_episodes(
             envs, lambda obs: self.policy(obs, deterministic=True), num_episodes, self.interface
         )
@@ -244,41 +253,94 @@ class Trainer:
         success = successes.mean() if self.environment.has_fixed_target else None
         return {"return": returns.mean(), "success": success, "length": lengths.mean()}
 
+    def _make_evaluation_envs(self, kind, count):
+        """Creates the `count` evaluation environments of `kind` ('eval' or 'fixed_target')."""
+        self._evaluation_envs[kind] = make_envs(
+            self.env_name,
+            self.seed + (7919 if kind == "fixed_target" else 0),
+            count,
+            self.config.time_limit,
+            for_evaluation=True,
+            **self.environment.overrides(kind, self.config),
+        )
+
     # ------------------------------------------------------------------------ checkpoints
     def state_arrays(self):
-        """Everything needed to resume, as {name: ndarray} (environments restart episodes)."""
+        """The array part of the checkpoint, {name: ndarray}: learner, normaliser, replay, DEP,
+        schedule, and the in-flight episodes (`episodes/*`, see `_episode_arrays`)."""
         arrays = ckpt.tree_to_arrays("learner", self.learner)
-        for name, part in (
+        for name, part in self._parts():
+            arrays.update({f"{name}/{k}": np.asarray(v) for k, v in part.state_dict().items()})
+        arrays.update(self._episode_arrays())
+        return arrays
+
+    def _parts(self):
+        return (
             ("normalizer", self.normalizer),
             ("replay", self.replay),
             ("dep", self.dep),
             ("schedule", self.schedule),
-        ):
-            arrays.update({f"{name}/{k}": np.asarray(v) for k, v in part.state_dict().items()})
+        )
+
+    def _episode_arrays(self):
+        """In-flight episodes: `commands` (sum of lengths, A) float64, env after env, with
+        `command_counts` (W,); and, to check the replay on load, the loop's view of them:
+        `observation` (W, obs_dim) float32, `sensor` (W, dep_dim) float64 (with DEP),
+        `return` (W,) float64, `length` (W,) control steps."""
+        rows = [c for commands in self._episode_commands for c in commands]
+        arrays = {
+            "episodes/commands": (
+                np.stack(rows) if rows else np.zeros((0, self.action_dim), np.float64)
+            ),
+            "episodes/command_counts": np.array([len(c) for c in self._episode_commands], np.int64),
+            "episodes/observation": self._obs.copy(),
+            "episodes/return": self._ep_return.copy(),
+            "episodes/length": self._ep_length.copy(),
+        }
+        if self._sensor is not None:
+            arrays["episodes/sensor"] = self._sensor.copy()
         return arrays
 
     def state_meta(self):
+        """The JSON part of the checkpoint: counters, metrics, RNG states (the trainer's, the
+        replay's, every environment's, and each training env's at its episode start), the
+        finished training episodes not yet logged, and the resume record."""
+        evaluation = {
+            kind: [_random_state_to_json(environments.random_state(e)) for e in envs]
+            for kind, envs in self._evaluation_envs.items()
+        }
         return dict(
             steps=self.steps,
             updates=self.updates,
             episodes=self.episodes,
             last_update_step=self.last_update_step,
             timers=self.timers,
+            metrics=self.metrics,
             rng=self.rng.bit_generator.state,
+            replay_rng=self.replay.rng.bit_generator.state,
             env_random_states=[
                 _random_state_to_json(environments.random_state(e)) for e in self.envs
             ],
+            episode_start_random_states=[
+                _random_state_tuple_to_json(s) for s in self._episode_start
+            ],
+            evaluation_env_random_states=evaluation,
+            finished_episodes=[[float(r), bool(s), int(n)] for r, s, n in self._finished],
+            resumes=self.resumes,
+            resumes_exact=self.resumes_exact,
         )
 
     def load_state(self, arrays, meta):
-        """Restores a checkpoint written by `state_arrays`/`state_meta` of the same config."""
+        """Restores a checkpoint written by `state_arrays`/`state_meta` of the same config.
+
+        Sets `resume_exact`: True when the run goes on as if never interrupted, i.e. the
+        checkpoint holds the in-flight episodes (format 2) and replaying them reproduced the
+        saved observations, DEP sensor readings and environment random states bit for bit.
+        Older checkpoints restart every episode (`resume_exact` False); `resume_problem` then
+        says why.
+        """
         self.learner = ckpt.arrays_to_tree("learner", arrays, self.learner)
-        for name, part in (
-            ("normalizer", self.normalizer),
-            ("replay", self.replay),
-            ("dep", self.dep),
-            ("schedule", self.schedule),
-        ):
+        for name, part in self._parts():
             prefix = f"{name}/"
             part.load_state_dict(
                 {k[len(prefix) :]: v for k, v in arrays.items() if k.startswith(prefix)}
@@ -287,10 +349,98 @@ class Trainer:
             setattr(self, key, int(meta[key]))
         self.timers = dict(meta["timers"])
         self.rng.bit_generator.state = meta["rng"]
-        for env, state in zip(self.envs, meta["env_random_states"]):
-            environments.random_state(env).set_state(_random_state_from_json(state))
         self._actor = acting.numpy_actor_params(self.learner)
-        self._reset_all()
+        env_states = [_random_state_from_json(s) for s in meta["env_random_states"]]
+        if "episodes/commands" in arrays:
+            self.resume_problem = self._load_episodes(arrays, meta, env_states)
+        else:
+            self.resume_problem = (
+                f"the checkpoint has format version {meta.get('format_version')}, which does not "
+                "hold the in-flight episodes, the evaluation environments or the replay's "
+                "sampling state: episodes restart"
+            )
+            for env, state in zip(self.envs, env_states):
+                environments.random_state(env).set_state(state)
+            self._reset_all()
+        self.resume_exact = self.resume_problem is None
+        # A checkpoint without a resume record comes from a version that kept none.
+        self.resumes = int(meta.get("resumes", 0)) + 1
+        self.resumes_exact = bool(meta.get("resumes_exact", False)) and self.resume_exact
+
+    def _load_episodes(self, arrays, meta, env_states):
+        """The format-2 part of `load_state`; returns None if the replay was exact, else why."""
+        self.metrics = {k: float(v) for k, v in meta["metrics"].items()}
+        self.replay.rng.bit_generator.state = meta["replay_rng"]
+        self._finished = [(float(r), bool(s), int(n)) for r, s, n in meta["finished_episodes"]]
+        self._load_evaluation_envs(meta["evaluation_env_random_states"])
+        problems = self._replay_in_flight(arrays, meta["episode_start_random_states"], env_states)
+        if problems:
+            return "replaying the in-flight episodes did not reproduce the saved " + ", ".join(
+                problems
+            )
+        return None
+
+    def _load_evaluation_envs(self, random_states):
+        """Recreates the evaluation environments that existed, {kind: [JSON random state]}."""
+        self._evaluation_envs = {}
+        for kind, states in random_states.items():
+            self._make_evaluation_envs(kind, len(states))
+            for env, state in zip(self._evaluation_envs[kind], states):
+                environments.random_state(env).set_state(_random_state_from_json(state))
+
+    def _replay_in_flight(self, arrays, start_states, env_states):
+        """Rebuilds every training env's in-flight episode (`_replay_episode`) and the loop's
+        view of it; returns what the replay did not reproduce (empty: exact)."""
+        counts = np.asarray(arrays["episodes/command_counts"], np.int64)
+        bounds = np.concatenate([[0], np.cumsum(counts)])
+        commands = np.asarray(arrays["episodes/commands"], np.float64)
+        problems = []
+        obs = np.zeros((len(self.envs), self.obs_dim), np.float32)
+        sensor = None if self._sensor is None else np.zeros_like(self._sensor)
+        for i, env in enumerate(self.envs):
+            start = _random_state_from_json(start_states[i])
+            ts, episode_return = self._replay_episode(i, start, commands[bounds[i] : bounds[i + 1]])
+            self._observe(ts.observation, i, obs, sensor)
+            if episode_return != arrays["episodes/return"][i]:
+                problems.append(f"env {i}: return")
+            if not _same_random_state(environments.random_state(env).get_state(), env_states[i]):
+                problems.append(f"env {i}: random state")
+                environments.random_state(env).set_state(env_states[i])
+        if not np.array_equal(obs, arrays["episodes/observation"]):
+            problems.append("observations")
+        if sensor is not None and not np.array_equal(sensor, arrays["episodes/sensor"]):
+            problems.append("DEP sensor readings")
+        # Observations from the replay, consistent with the environments' physics even where
+        # the replay differed; return and length as the interrupted loop had them.
+        self._obs, self._sensor = obs, sensor
+        self._ep_return = np.array(arrays["episodes/return"], np.float64)
+        self._ep_length = np.array(arrays["episodes/length"], int)
+        if not np.array_equal(self._ep_length, counts):
+            problems.append("episode lengths")
+        return problems
+
+    def _replay_episode(self, i, start_state, commands):
+        """Rebuilds training env i's in-flight episode: its start random state, a reset, then
+        `commands` (T, A) stepped in order. Returns (the last TimeStep, the episode's return).
+
+        MuJoCo is deterministic on one machine and an episode's randomness (targets, execution
+        noise, initial states) comes from the env's random state, so this reproduces physics,
+        task state and observation, and leaves the random state where the interrupted run had
+        it.
+        """
+        self._episode_start[i] = start_state
+        self._episode_commands[i] = list(commands)
+        env = self.envs[i]
+        environments.random_state(env).set_state(start_state)
+        ts = env.reset()
+        episode_return = 0.0
+        for command in commands:
+            if ts.last():  # ended early: the saved episode did not; stepping on would reset
+                break
+            ts = env.step(command)
+            # The loop's order of float64 additions (rewards[i], then += into _ep_return).
+            episode_return += float(ts.reward)
+        return ts, episode_return
 
 
 def run_greedy_episodes(envs, policy, num_episodes, interface):
@@ -330,8 +480,18 @@ def run_greedy_episodes(envs, policy, num_episodes, interface):
 
 
 def _random_state_to_json(random_state):
-    name, keys, pos, has_gauss, cached = random_state.get_state()
+    return _random_state_tuple_to_json(random_state.get_state())
+
+
+def _random_state_tuple_to_json(state):
+    """A `RandomState.get_state()` tuple as a JSON list (floats round-trip exactly)."""
+    name, keys, pos, has_gauss, cached = state
     return [name, keys.tolist(), int(pos), int(has_gauss), float(cached)]
+
+
+def _same_random_state(a, b):
+    """Whether two `RandomState.get_state()` tuples are equal."""
+    return a[0] == b[0] and np.array_equal(a[1], b[1]) and tuple(a[2:]) == tuple(b[2:])
 
 
 def _random_state_from_json(state):

@@ -389,6 +389,11 @@ def _train_locked(workdir, env, seed, preset, overrides, progress, on_iteration)
             )
         trainer.load_state(arrays, meta)
         del arrays
+        if not trainer.resume_exact:
+            _warn(
+                f"resuming from {latest} is not exact ({trainer.resume_problem}): the run goes "
+                "on, but not as the uninterrupted run would have (summary.json records it)"
+            )
         wall_before = float(meta.get("wall_s", 0.0))
         cpu_before = float(meta.get("cpu_s", 0.0))
         # A kill between a checkpoint and its policy.npz, or a fall-back to an older
@@ -455,7 +460,6 @@ def _train_locked(workdir, env, seed, preset, overrides, progress, on_iteration)
                     target=f"{on_target['success']:.2f}",
                 )
             bar.set_postfix(**shown)
-        return row
 
     # The converged log row (or None), computed when the log changes rather than scanned on
     # every lockstep iteration.
@@ -469,7 +473,6 @@ def _train_locked(workdir, env, seed, preset, overrides, progress, on_iteration)
             and trainer.steps >= int(float(row["step"])) + config.stop_after_converged
         )
 
-    last_row = {}
     saved = [trainer.steps if restored is not None else None]  # the step of the newest checkpoint
     try:
         stopped_early = stop_early()
@@ -479,7 +482,7 @@ def _train_locked(workdir, env, seed, preset, overrides, progress, on_iteration)
             if bar is not None:
                 bar.update(trainer.steps - before)
             if trainer.steps // config.eval_every > before // config.eval_every:
-                last_row = evaluate_and_log()
+                evaluate_and_log()
             stopped_early = stop_early()
             if trainer.steps // config.checkpoint_every > before // config.checkpoint_every:
                 save()
@@ -494,14 +497,15 @@ def _train_locked(workdir, env, seed, preset, overrides, progress, on_iteration)
                     _STOP["signal"],
                 )
         if not (log.rows and int(float(log.rows[-1]["step"])) == trainer.steps):
-            last_row = evaluate_and_log()
+            evaluate_and_log()
         if saved[0] != trainer.steps:  # the final step is saved once
             save()
     finally:
         if bar is not None:
             bar.close()
-    if not last_row and log.rows:
-        last_row = log.rows[-1]
+    # The final values as logged (6 significant digits), whether this process logged the row or
+    # a killed one did: the summary of a resumed run is the uninterrupted run's.
+    last_row = log.rows[-1] if log.rows else {}
     done = converged[0]
     summary = dict(
         env=env,
@@ -521,6 +525,8 @@ def _train_locked(workdir, env, seed, preset, overrides, progress, on_iteration)
         converged_wall_s=None if done is None else _number(done["wall_s"]),
         converged_cpu_s=None if done is None else _number(done.get("cpu_s")),
         stopped_early=bool(stopped_early),
+        resumes=trainer.resumes,
+        resumes_exact=trainer.resumes_exact,
         timers=trainer.timers,
     )
     files.write_json_atomic(summary_path, summary)

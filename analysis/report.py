@@ -46,9 +46,12 @@ SUMMARY_KEYS = (
     "final_target_success",
     "stopped_early",
     "cpu_s",
+    "resumes",
+    "resumes_exact",
 )
 """summary.json fields (agents.train) every result carries (study.jobs.load_result): the
-agent's budget and convergence."""
+agent's budget and convergence, and how often its training was resumed from a checkpoint and
+whether every resume was exact (the same run as an uninterrupted one)."""
 
 
 def as_float(value):
@@ -158,6 +161,8 @@ RESULT_COLUMNS = (
     "eval_s",
     "job_s",
     "resumed_from_step",
+    "resumes",
+    "resumes_exact",
     "attempts",
     "figures",
     "error",

@@ -135,7 +135,8 @@ def run_job(job: Job) -> dict:
     Result keys: cell, seed, attempt, resumed_from_step (the checkpoint step training resumed
     from, 0 for a fresh start), train_s (this call's training wall-clock), train_wall_s (the
     run's training wall-clock over all resumes, from summary.json), steps, updates,
-    final_eval_success, eval_s, job_s (this call from its first import: setup, training and
+    final_eval_success, resumes and resumes_exact (from summary.json: how many checkpoint
+    resumes the run's state went through, and whether each was exact), eval_s, job_s (this call from its first import: setup, training and
     evaluation), metrics (the evaluation's metrics dict), figures.
     """
     start = time.perf_counter()
@@ -190,6 +191,8 @@ def _run_job_locked(job, start):
             steps=summary.get("steps"),
             updates=summary.get("updates"),
             final_eval_success=summary.get("final_eval_success"),
+            resumes=summary.get("resumes"),
+            resumes_exact=summary.get("resumes_exact"),
             eval_s=t2 - t1,
             job_s=t2 - start,
             metrics=dict(metrics),

@@ -372,6 +372,7 @@ def test_resume_skip_retry_and_failure_report(tmp_path):
     # the interrupted job resumed from its checkpoint, not from zero
     job = json.load(open(os.path.join(workdir, "job.json")))
     assert job["resumed_from_step"] == 500 and job["steps"] == 1000
+    assert job["resumes"] == 1 and job["resumes_exact"] is True  # the same run as if never killed
     with open(os.path.join(workdir, "log.csv")) as f:
         assert [int(float(r["step"])) for r in csv.DictReader(f)] == [500, 1000]
     # the failing job was retried, then recorded; the other one finished
@@ -385,6 +386,7 @@ def test_resume_skip_retry_and_failure_report(tmp_path):
     with open(tmp_path / "results.csv") as f:
         rows = {r["cell"]: r for r in csv.DictReader(f)}
     assert rows[done]["status"] == "ok" and rows[bad]["status"] == "failed"
+    assert (rows[done]["resumes"], rows[done]["resumes_exact"]) == ("1", "True")
     assert (tmp_path / "report.csv").exists()
 
     # rerun: the finished job is skipped (not retrained), a transient failure is retried away
