@@ -13,13 +13,16 @@ paper's values. Ends with the full study's cost extrapolated from the panel's pe
 
 import argparse
 import os
+import sys
 
 import numpy as np
 
-import arm_suite
-from agents.files import read_json
-from agents.train import convergence, read_log
-from analysis import paper
+# Runnable from a checkout without installing it, like the other benchmarks.
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+import arm_suite  # noqa: E402
+from agents.files import read_json  # noqa: E402
+from agents.train import convergence, read_log  # noqa: E402
+from analysis import paper  # noqa: E402
 
 PANEL = (
     "baseline_pos_id2",

@@ -9,13 +9,18 @@ that ended in success and the env steps/s of the DEP-only loop.
 
 import argparse
 import dataclasses
+import os
+import sys
 import time
 
 import numpy as np
 
-from agents.loop import Trainer
-from agents.presets import get_preset
-from convergence import PANEL  # benchmarks/ is the script directory
+# Runnable from a checkout without installing it, like the other benchmarks.
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+from convergence import PANEL  # noqa: E402  (benchmarks/ is the script directory)
+
+from agents.loop import Trainer  # noqa: E402
+from agents.presets import get_preset  # noqa: E402
 
 DEFAULT_CELLS = PANEL  # the convergence panel spans the difficulty
 

@@ -8,12 +8,16 @@ Target: composer >= 25 % of the raw rate.
 """
 
 import argparse
+import os
+import sys
 import time
 
 import mujoco
 import numpy as np
 
-import arm_suite
+# Runnable from a checkout without installing it, like the other benchmarks.
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+import arm_suite  # noqa: E402
 
 
 def composer_rate(env_name, steps, seed=0, observation_mode="flat"):

@@ -11,12 +11,15 @@ For a panel of cells and seeds with the convergence criterion use benchmarks/con
 import argparse
 import csv
 import os
+import sys
 import time
 
-from agents import environments
-from agents import train as train_lib
-from agents.loop import make_envs, run_greedy_episodes
-from agents.policy import load_policy
+# Runnable from a checkout without installing it, like the other benchmarks.
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+from agents import environments  # noqa: E402
+from agents import train as train_lib  # noqa: E402
+from agents.loop import make_envs, run_greedy_episodes  # noqa: E402
+from agents.policy import load_policy  # noqa: E402
 
 
 def main():

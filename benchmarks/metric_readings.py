@@ -17,10 +17,14 @@ numbers are deterministic.
 """
 
 import collections
+import os
+import sys
 
 import numpy as np
 
-from analysis import metrics
+# Runnable from a checkout without installing it, like the other benchmarks.
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+from analysis import metrics  # noqa: E402
 
 START = np.array([0.5, 0.5])
 TARGET = np.array([-0.057, 0.795])

@@ -20,9 +20,13 @@ from agents.mpo.acting import to_env_action
 
 AGENTS_DIR = pathlib.Path(__file__).resolve().parent.parent / "agents"
 
-# log.csv of `python -m agents.train --env baseline_pos_id2 --preset tiny` (seed 0), recorded
-# with the arm-only loop (commit 9be0792) before the environment adapter existed. Timing columns
-# are left out.
+# log.csv of `python -m agents.train --env baseline_pos_id2 --preset tiny` (seed 0). First
+# recorded with the arm-only loop (commit 9be0792) before the environment adapter existed; the
+# loop columns (steps, updates, episodes, returns, successes, lengths) are still that loop's. The
+# learner columns were re-recorded (session 4) after the Box-Muller sampler of
+# `agents.mpo.learning.standard_normal` replaced jax.random.normal (other draws, same
+# distribution). Re-record them only for a change that is meant to alter the learner's draws or
+# arithmetic, and say so in the commit. Timing columns are left out.
 ARM_TINY_LOG = [
     dict(
         step="500",
@@ -36,13 +40,13 @@ ARM_TINY_LOG = [
         eval_length="50",
         target_success="0",
         converged="0",
-        critic_loss="0.0353815",
-        actor_loss="25.1931",
+        critic_loss="0.0365101",
+        actor_loss="25.0001",
         temperature="1.22357",
-        alpha_mean="1.26079",
-        alpha_std="10.0299",
-        policy_std="0.715239",
-        q_mean="0.0532207",
+        alpha_mean="1.26076",
+        alpha_std="10.0304",
+        policy_std="0.715305",
+        q_mean="0.0533159",
     ),
     dict(
         step="1000",
@@ -56,13 +60,13 @@ ARM_TINY_LOG = [
         eval_length="50",
         target_success="0",
         converged="0",
-        critic_loss="0.0351568",
-        actor_loss="25.6557",
+        critic_loss="0.0331946",
+        actor_loss="26.042",
         temperature="1.0884",
-        alpha_mean="1.17382",
-        alpha_std="10.0482",
-        policy_std="0.716709",
-        q_mean="0.0417832",
+        alpha_mean="1.1732",
+        alpha_std="10.0563",
+        policy_std="0.715777",
+        q_mean="0.0418659",
     ),
 ]
 
@@ -73,19 +77,19 @@ ARM_TINY_NO_DEP_LOG = [
         step="500",
         train_return="-9.2",
         train_success="0.3",
-        critic_loss="0.039536",
-        actor_loss="24.8223",
-        alpha_mean="1.27923",
-        q_mean="-0.00526924",
+        critic_loss="0.0397029",
+        actor_loss="24.464",
+        alpha_mean="1.27889",
+        q_mean="-0.00521875",
     ),
     dict(
         step="1000",
         train_return="-9.82",
         train_success="0.1",
-        critic_loss="0.0362105",
-        actor_loss="24.7349",
-        alpha_mean="1.21632",
-        q_mean="-0.020669",
+        critic_loss="0.0356684",
+        actor_loss="24.4262",
+        alpha_mean="1.21491",
+        q_mean="-0.0207031",
     ),
 ]
 
