@@ -181,21 +181,22 @@ def _worker(spec):
     print(json.dumps(measure_updates_per_second(48, 6, config, rounds)[0]))
 
 
-def measure_core_layouts(config, rounds, cores):
+def measure_core_layouts(config, rounds, cores, available):
     """Aggregate updates/s of `cores` single-threaded processes (one pinned per core, all timed
     at once) and of one process whose XLA uses `cores` threads: the study's local backend runs
     the first layout (study/backends.py); this says what it gains over the second."""
     spec = f"{config.hidden_sizes[-1]},{config.batch_iterations},{rounds}"
     command = [sys.executable, os.path.abspath(__file__), "--worker", spec]
 
-    def run(flags, core):
+    def run(flags, pinned):
         env = dict(os.environ, XLA_FLAGS=flags)
-        pin = [] if core is None else ["--pin", str(core)]
+        pin = ["--pin", ",".join(str(core) for core in pinned)]
         return subprocess.Popen(command + pin, env=env, stdout=subprocess.PIPE)
 
-    singles = [run(SINGLE_THREADED, core) for core in range(cores)]
+    singles = [run(SINGLE_THREADED, [core]) for core in available[:cores]]
     aggregate = sum(float(p.communicate()[0]) for p in singles)
-    multi = run(f"--xla_cpu_multi_thread_eigen=true intra_op_parallelism_threads={cores}", None)
+    flags = f"--xla_cpu_multi_thread_eigen=true intra_op_parallelism_threads={cores}"
+    multi = run(flags, available[:cores])
     threaded = float(multi.communicate()[0])
     return aggregate, threaded
 
@@ -214,14 +215,17 @@ def main():
     parser.add_argument(
         "--cores",
         type=int,
-        default=len(os.sched_getaffinity(0)),
+        default=len(os.sched_getaffinity(0)),  # read before this process pins itself
         help="cores for the all-cores layouts (0: skip them)",
     )
     parser.add_argument("--worker", help=argparse.SUPPRESS)
-    parser.add_argument("--pin", type=int, help=argparse.SUPPRESS)
+    parser.add_argument("--pin", help=argparse.SUPPRESS)  # comma-separated cores
     args = parser.parse_args()
+    available = sorted(os.sched_getaffinity(0))
     if args.pin is not None:  # before any JAX computation starts its threads
-        os.sched_setaffinity(0, {args.pin})
+        os.sched_setaffinity(0, {int(core) for core in args.pin.split(",")})
+    else:  # the one-core figures: this process on one core, whatever else the machine runs
+        os.sched_setaffinity(0, {available[0]})
     if args.worker:
         return _worker(args.worker)
     from agents.presets import get_preset
@@ -234,7 +238,7 @@ def main():
     ):
         cpu_rate, bound = report_learner(name, config, args.obs_dim, args.act_dim, rounds)
         if args.cores > 1:
-            aggregate, threaded = measure_core_layouts(config, rounds, args.cores)
+            aggregate, threaded = measure_core_layouts(config, rounds, args.cores, available)
             print(
                 f"  all {args.cores} cores: {args.cores} single-threaded processes "
                 f"{aggregate:.1f} updates/s in aggregate ({100 * aggregate / (args.cores * bound):.0f} "
