@@ -16,7 +16,7 @@ import jax
 import numpy as np
 
 from agents import checkpoint as ckpt
-from agents import environments
+from agents import environments, episodes
 from agents.config import TrainConfig
 from agents.dep import DEP, DEPSchedule
 from agents.mpo import acting
@@ -453,29 +453,23 @@ def run_greedy_episodes(envs, policy, num_episodes, interface):
     Returns a list of (return, terminated (arm_suite: success), length in control steps).
     """
     results = []
-    active = list(range(min(len(envs), num_episodes)))
-    started = len(active)
-    obs = {i: interface.observation(envs[i].reset().observation) for i in active}
-    ret = {i: 0.0 for i in active}
-    length = {i: 0 for i in active}
-    while active:
-        commands = interface.action_map(policy(np.stack([obs[i] for i in active])))
-        still = []
-        for row, i in enumerate(active):
-            ts = envs[i].step(commands[row])
-            ret[i] += ts.reward
-            length[i] += 1
-            obs[i] = interface.observation(ts.observation)
-            if ts.last():
-                results.append((ret[i], ts.discount == 0.0, length[i]))
-                if started < num_episodes:
-                    started += 1
-                    obs[i] = interface.observation(envs[i].reset().observation)
-                    ret[i], length[i] = 0.0, 0
-                    still.append(i)
-            else:
-                still.append(i)
-        active = still
+    obs, ret, length = {}, {}, {}
+
+    def begin(e, _episode):
+        obs[e] = interface.observation(envs[e].reset().observation)
+        ret[e], length[e] = 0.0, 0
+
+    def act(active):
+        return interface.action_map(policy(np.stack([obs[e] for e in active])))
+
+    def on_step(e, ts):
+        ret[e] += ts.reward
+        length[e] += 1
+        obs[e] = interface.observation(ts.observation)
+        if ts.last():
+            results.append((ret[e], ts.discount == 0.0, length[e]))
+
+    episodes.run_lockstep(envs, num_episodes, begin, act, on_step)
     return results
 
 
