@@ -166,6 +166,13 @@ class Trainer:
 
     def step(self):
         """One lockstep iteration: W env steps, replay insertion, and an update round if due."""
+        self.collect()
+        if self.update_due():
+            self.update()
+
+    def collect(self):
+        """The acting half of `step`: W env steps and their replay insertion, no learning (a
+        population, agents.population, runs its agents' update rounds together)."""
         t0 = time.perf_counter()
         obs = self._obs
         actions = self._act(obs, self._sensor)
@@ -200,30 +207,49 @@ class Trainer:
         self.steps += w
         self.timers["acting"] += (t1 - t0) + (time.perf_counter() - t2)
         self.timers["simulation"] += t2 - t1
+
+    def update_due(self):
+        """Whether an update round is due after the steps collected so far (Tonic's schedule:
+        past the warm-up, every steps_between_batches steps, once a batch can be sampled)."""
         mpo = self.config.mpo
-        if (
+        return (
             self.steps >= mpo.steps_before_batches
             and self.steps - self.last_update_step >= mpo.steps_between_batches
             and self.replay.num_sampleable() >= mpo.batch_size
-        ):
-            self.update()
+        )
 
     # ---------------------------------------------------------------------------- learning
     def update(self):
         """One round of `batch_iterations` gradient steps, then a fresh numpy actor."""
         t0 = time.perf_counter()
-        mpo = self.config.mpo
-        batches = self.replay.sample_many(mpo.batch_iterations, mpo.batch_size)
-        self.learner, metrics = self._round(self.learner, batches)
-        # Tonic refreshes the observation statistics after each round: the round just run used
-        # the previous ones, and the next round and the actor see the new ones.
-        self.normalizer.update()
-        self.learner = set_normalizer(self.learner, self.normalizer.mean, self.normalizer.std)
-        self._actor = acting.numpy_actor_params(self.learner)  # waits for the round to finish
-        self.metrics = {k: float(v) for k, v in jax.device_get(metrics).items()}
-        self.updates += mpo.batch_iterations
-        self.last_update_step = self.steps
+        learner, metrics = self._round(self.learner, self.sample_round())
+        self.learner = set_normalizer(learner, *self.refresh_normalizer())
+        # numpy_actor_params waits for the round to finish
+        self.round_done(acting.numpy_actor_params(self.learner), metrics)
         self.timers["learner"] += time.perf_counter() - t0
+
+    # The pieces of `update` that a population (agents.population) calls around its one
+    # vmapped round for all agents, in the same order.
+    def sample_round(self):
+        """The next round's batches from the replay: {key: (batch_iterations, batch_size,
+        ...)} float32 (see agents.mpo.learning.BATCH_KEYS)."""
+        mpo = self.config.mpo
+        return self.replay.sample_many(mpo.batch_iterations, mpo.batch_size)
+
+    def refresh_normalizer(self):
+        """Folds the observations recorded since the last round into the statistics and returns
+        the new (mean, std), each (obs_dim,) float32. Tonic refreshes them after each round:
+        the round just run used the previous ones, the next round and the actor see these."""
+        self.normalizer.update()
+        return self.normalizer.mean, self.normalizer.std
+
+    def round_done(self, actor, metrics):
+        """Records a finished round: the new numpy actor (`acting.numpy_actor_params`), the
+        round's metrics ({name: scalar}, averaged over the round), the counters."""
+        self._actor = actor
+        self.metrics = {k: float(v) for k, v in jax.device_get(metrics).items()}
+        self.updates += self.config.mpo.batch_iterations
+        self.last_update_step = self.steps
 
     def drain_episodes(self):
         """Training episodes (return, success, length) finished since the last call."""

@@ -347,90 +347,165 @@ def train(
     """
     workdir = os.fspath(workdir)
     _resolve(workdir, env, seed, preset, overrides)  # fail on bad arguments before any write
-    with files.WorkdirLock(workdir):
+    with files.WorkdirLock(workdir), listening_for_stop():
+        return _train_locked(workdir, env, seed, preset, overrides, progress, on_iteration)
+
+
+class listening_for_stop:
+    """While in this block, a stop signal (see `install_stop_handlers`) is a request that the
+    training loop honours at its next lockstep iteration, by a checkpoint, rather than an
+    exception at whatever the process is doing."""
+
+    def __enter__(self):
         _STOP["listening"] = True
-        try:
-            return _train_locked(workdir, env, seed, preset, overrides, progress, on_iteration)
-        finally:
-            _STOP["listening"] = False
+
+    def __exit__(self, *exc):
+        _STOP["listening"] = False
 
 
 def _train_locked(workdir, env, seed, preset, overrides, progress, on_iteration):
-    # Resolved again under the lock: the run may have been created or extended meanwhile.
-    run, pending = _resolve(workdir, env, seed, preset, overrides)
-    env, seed, preset, overrides, config = run
-    summary_path = os.path.join(workdir, "summary.json")
-    summary = _read_summary(summary_path)
-    if pending is None and training_finished(summary, config):
-        return summary
-    ckpt_dir = os.path.join(workdir, "checkpoints")
-    # Safe under the lock: no live writer owns these.
-    for name in files.remove_temporaries(workdir) + ckpt.remove_temporaries(ckpt_dir):
-        _warn(f"removed {name}, left by a killed writer")
-    trainer = Trainer(env, seed, config)
-    restored = ckpt.restore(ckpt_dir, warn=_warn)
-    if restored is None:
-        reason = _expected_checkpoint(workdir, config, summary)
-        if reason is not None:
-            raise ckpt.CheckpointError(
-                f"{workdir} has no checkpoint but held one ({reason}): refusing to restart "
-                "from step 0 over its files. Restore checkpoints/, use a fresh --workdir, or "
-                "delete log.csv, policy.npz and summary.json to restart this run from step 0"
-            )
-    if pending is not None:  # the run is built: its configuration can be recorded
-        files.write_json_atomic(os.path.join(workdir, "config.json"), pending)
-    wall_before = cpu_before = 0.0
-    if restored is not None:
-        latest, arrays, meta = restored
-        if meta.get("env") != env or meta.get("seed") != seed:
-            raise ckpt.CheckpointError(
-                f"checkpoint {latest} belongs to env {meta.get('env')!r} "
-                f"seed {meta.get('seed')!r}, not {env!r} seed {seed!r}"
-            )
-        trainer.load_state(arrays, meta)
-        del arrays
-        if not trainer.resume_exact:
-            _warn(
-                f"resuming from {latest} is not exact ({trainer.resume_problem}): the run goes "
-                "on, but not as the uninterrupted run would have (summary.json records it)"
-            )
-        wall_before = float(meta.get("wall_s", 0.0))
-        cpu_before = float(meta.get("cpu_s", 0.0))
-        # A kill between a checkpoint and its policy.npz, or a fall-back to an older
-        # checkpoint, leaves policy.npz from another step: make it the restored one's.
-        policy_lib.save_policy(os.path.join(workdir, policy_lib.POLICY_FILE), trainer)
-    log = _CsvLog(os.path.join(workdir, "log.csv"), trainer.steps)
-    start, start_steps = time.perf_counter(), trainer.steps
-    cpu_start = time.process_time()
-    bar = _progress(config.total_steps, trainer.steps, progress)
+    run = TrainingRun(workdir, env, seed, preset, overrides, progress, on_iteration)
+    if run.finished_summary is not None:
+        return run.finished_summary
+    try:
+        while not run.done():
+            before = run.trainer.steps
+            run.trainer.step()
+            run.after_step(before)
+            if _STOP["signal"] is not None:
+                raise run.stop()
+        return run.finish()
+    finally:
+        run.close()
 
-    def wall():
-        return wall_before + time.perf_counter() - start
 
-    def cpu():
+class TrainingRun:
+    """One run's workdir side around its `Trainer`: restore, then per lockstep iteration
+    evaluate and log (log.csv), convergence, checkpoints (checkpoints/, policy.npz), and at the
+    end the final row, checkpoint and summary.json. `train` drives one; `agents.population`
+    drives several, whose Trainers it steps and updates together.
+
+    Build it under the workdir's lock (agents.files.WorkdirLock), after `_resolve` has
+    validated the arguments. When the run's training had already finished, only
+    `finished_summary` is set (the summary.json content) and nothing else is built.
+
+    Args (beyond `train`'s):
+      cpu_clock: callable() -> s of CPU time charged to this run so far in this process
+        (default: the process's CPU time; a population charges each agent its share).
+      before_save: optional callable() run before each checkpoint (a population writes the
+        agent's learner state into its Trainer there).
+    """
+
+    def __init__(
+        self,
+        workdir,
+        env,
+        seed,
+        preset,
+        overrides,
+        progress=False,
+        on_iteration=None,
+        cpu_clock=time.process_time,
+        before_save=None,
+    ):
+        # Resolved again under the lock: the run may have been created or extended meanwhile.
+        run, pending = _resolve(workdir, env, seed, preset, overrides)
+        env, seed, preset, overrides, config = run
+        self.workdir, self.env, self.seed, self.preset = workdir, env, seed, preset
+        self.config = config
+        self.on_iteration, self.before_save = on_iteration, before_save
+        self._cpu_clock = cpu_clock
+        self.bar = None
+        self.summary_path = os.path.join(workdir, "summary.json")
+        summary = _read_summary(self.summary_path)
+        self.finished_summary = None
+        if pending is None and training_finished(summary, config):
+            self.finished_summary = summary
+            return
+        self.ckpt_dir = ckpt_dir = os.path.join(workdir, "checkpoints")
+        # Safe under the lock: no live writer owns these.
+        for name in files.remove_temporaries(workdir) + ckpt.remove_temporaries(ckpt_dir):
+            _warn(f"removed {name}, left by a killed writer")
+        self.trainer = trainer = Trainer(env, seed, config)
+        restored = ckpt.restore(ckpt_dir, warn=_warn)
+        if restored is None:
+            reason = _expected_checkpoint(workdir, config, summary)
+            if reason is not None:
+                raise ckpt.CheckpointError(
+                    f"{workdir} has no checkpoint but held one ({reason}): refusing to restart "
+                    "from step 0 over its files. Restore checkpoints/, use a fresh --workdir, or "
+                    "delete log.csv, policy.npz and summary.json to restart this run from step 0"
+                )
+        if pending is not None:  # the run is built: its configuration can be recorded
+            files.write_json_atomic(os.path.join(workdir, "config.json"), pending)
+        self.wall_before = self.cpu_before = 0.0
+        if restored is not None:
+            latest, arrays, meta = restored
+            if meta.get("env") != env or meta.get("seed") != seed:
+                raise ckpt.CheckpointError(
+                    f"checkpoint {latest} belongs to env {meta.get('env')!r} "
+                    f"seed {meta.get('seed')!r}, not {env!r} seed {seed!r}"
+                )
+            trainer.load_state(arrays, meta)
+            del arrays
+            if not trainer.resume_exact:
+                _warn(
+                    f"resuming from {latest} is not exact ({trainer.resume_problem}): the run "
+                    "goes on, but not as the uninterrupted run would have (summary.json records "
+                    "it)"
+                )
+            self.wall_before = float(meta.get("wall_s", 0.0))
+            self.cpu_before = float(meta.get("cpu_s", 0.0))
+            # A kill between a checkpoint and its policy.npz, or a fall-back to an older
+            # checkpoint, leaves policy.npz from another step: make it the restored one's.
+            policy_lib.save_policy(os.path.join(workdir, policy_lib.POLICY_FILE), trainer)
+        self.log = _CsvLog(os.path.join(workdir, "log.csv"), trainer.steps)
+        self.start, self.start_steps = time.perf_counter(), trainer.steps
+        self.cpu_start = cpu_clock()
+        self.bar = _progress(config.total_steps, trainer.steps, progress)
+        # The converged log row (or None), computed when the log changes rather than scanned on
+        # every lockstep iteration.
+        self.converged = convergence(
+            self.log.rows, config.converge_success, config.converge_consecutive
+        )
+        self.saved = trainer.steps if restored is not None else None  # the newest checkpoint
+        self.stopped_early = self.stop_early()
+
+    def wall(self):
+        return self.wall_before + time.perf_counter() - self.start
+
+    def cpu(self):
         # Process CPU time: a time-to-result that a loaded machine inflates less than wall time.
-        return cpu_before + time.process_time() - cpu_start
+        return self.cpu_before + self._cpu_clock() - self.cpu_start
 
-    def save():
-        meta = dict(trainer.state_meta(), env=env, seed=seed, wall_s=wall(), cpu_s=cpu())
-        ckpt.save(ckpt_dir, trainer.steps, trainer.state_arrays(), meta, config.keep_checkpoints)
-        policy_lib.save_policy(os.path.join(workdir, "policy.npz"), trainer)
-        saved[0] = trainer.steps
+    def save(self):
+        trainer = self.trainer
+        if self.before_save is not None:
+            self.before_save()
+        meta = dict(
+            trainer.state_meta(), env=self.env, seed=self.seed, wall_s=self.wall(), cpu_s=self.cpu()
+        )
+        ckpt.save(
+            self.ckpt_dir, trainer.steps, trainer.state_arrays(), meta, self.config.keep_checkpoints
+        )
+        policy_lib.save_policy(os.path.join(self.workdir, "policy.npz"), trainer)
+        self.saved = trainer.steps
 
-    def evaluate_and_log():
+    def evaluate_and_log(self):
+        trainer, config, log = self.trainer, self.config, self.log
         episodes = trainer.drain_episodes()
         evaluation = trainer.evaluate(config.eval_episodes)
         on_target = trainer.evaluate(config.eval_episodes, fixed_target=True)  # None: no target
         timers = trainer.timers
         busy = max(sum(timers.values()), 1e-9)
-        elapsed = time.perf_counter() - start
+        elapsed = time.perf_counter() - self.start
         row = dict(
             step=trainer.steps,
             updates=trainer.updates,
             episodes=trainer.episodes,
-            wall_s=round(wall(), 2),
-            cpu_s=round(cpu(), 2),
-            steps_per_s=round((trainer.steps - start_steps) / max(elapsed, 1e-9), 1),
+            wall_s=round(self.wall(), 2),
+            cpu_s=round(self.cpu(), 2),
+            steps_per_s=round((trainer.steps - self.start_steps) / max(elapsed, 1e-9), 1),
             eval_return=evaluation["return"],
             eval_success=evaluation["success"],
             eval_length=evaluation["length"],
@@ -446,91 +521,102 @@ def _train_locked(workdir, env, seed, preset, overrides, progress, on_iteration)
             if on_target is not None:  # only arm_suite's episodes end in success
                 row["train_success"] = successes.mean()
         if on_target is not None:  # convergence needs the fixed target (arm_suite only)
-            if converged[0] is None:  # the first converged row stays the converged row
-                converged[0] = convergence(
+            if self.converged is None:  # the first converged row stays the converged row
+                self.converged = convergence(
                     log.rows + [row], config.converge_success, config.converge_consecutive
                 )
-            row["converged"] = int(converged[0] is not None)
+            row["converged"] = int(self.converged is not None)
         log.write({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()})
-        if bar is not None:
+        if self.bar is not None:
             shown = dict(ret=f"{evaluation['return']:.1f}")
             if on_target is not None:
                 shown.update(
                     eval_success=f"{evaluation['success']:.2f}",
                     target=f"{on_target['success']:.2f}",
                 )
-            bar.set_postfix(**shown)
+            self.bar.set_postfix(**shown)
 
-    # The converged log row (or None), computed when the log changes rather than scanned on
-    # every lockstep iteration.
-    converged = [convergence(log.rows, config.converge_success, config.converge_consecutive)]
-
-    def stop_early():
-        row = converged[0]
+    def stop_early(self):
+        row = self.converged
         return (
-            config.stop_after_converged > 0
+            self.config.stop_after_converged > 0
             and row is not None
-            and trainer.steps >= int(float(row["step"])) + config.stop_after_converged
+            and self.trainer.steps >= int(float(row["step"])) + self.config.stop_after_converged
         )
 
-    saved = [trainer.steps if restored is not None else None]  # the step of the newest checkpoint
-    try:
-        stopped_early = stop_early()
-        while trainer.steps < config.total_steps and not stopped_early:
-            before = trainer.steps
-            trainer.step()
-            if bar is not None:
-                bar.update(trainer.steps - before)
-            if trainer.steps // config.eval_every > before // config.eval_every:
-                evaluate_and_log()
-            stopped_early = stop_early()
-            if trainer.steps // config.checkpoint_every > before // config.checkpoint_every:
-                save()
-            if on_iteration is not None:
-                on_iteration(trainer)
-            if _STOP["signal"] is not None:
-                if saved[0] != trainer.steps:
-                    save()
-                raise TrainingStopped(
-                    f"stopped by signal {_STOP['signal']} at step {trainer.steps} (checkpoint "
-                    f"saved); resume with --workdir {workdir}",
-                    _STOP["signal"],
-                )
-        if not (log.rows and int(float(log.rows[-1]["step"])) == trainer.steps):
-            evaluate_and_log()
-        if saved[0] != trainer.steps:  # the final step is saved once
-            save()
-    finally:
-        if bar is not None:
-            bar.close()
-    # The final values as logged (6 significant digits), whether this process logged the row or
-    # a killed one did: the summary of a resumed run is the uninterrupted run's.
-    last_row = log.rows[-1] if log.rows else {}
-    done = converged[0]
-    summary = dict(
-        env=env,
-        seed=seed,
-        preset=preset,
-        steps=trainer.steps,
-        total_steps=config.total_steps,
-        updates=trainer.updates,
-        episodes=trainer.episodes,
-        wall_s=wall(),
-        cpu_s=cpu(),
-        final_eval_success=_number(last_row.get("eval_success")),
-        final_target_success=_number(last_row.get("target_success")),
-        final_eval_return=_number(last_row.get("eval_return")),
-        converged=done is not None,
-        converged_step=None if done is None else int(float(done["step"])),
-        converged_wall_s=None if done is None else _number(done["wall_s"]),
-        converged_cpu_s=None if done is None else _number(done.get("cpu_s")),
-        stopped_early=bool(stopped_early),
-        resumes=trainer.resumes,
-        resumes_exact=trainer.resumes_exact,
-        timers=trainer.timers,
-    )
-    files.write_json_atomic(summary_path, summary)
-    return summary
+    def done(self):
+        """Whether training is over: the step budget reached, or stopped after convergence."""
+        return self.trainer.steps >= self.config.total_steps or self.stopped_early
+
+    def after_step(self, before):
+        """The bookkeeping after one lockstep iteration that began at step `before`: progress,
+        evaluation and log row, early stop, checkpoint, the on_iteration hook."""
+        trainer, config = self.trainer, self.config
+        if self.bar is not None:
+            self.bar.update(trainer.steps - before)
+        if trainer.steps // config.eval_every > before // config.eval_every:
+            self.evaluate_and_log()
+        self.stopped_early = self.stop_early()
+        if trainer.steps // config.checkpoint_every > before // config.checkpoint_every:
+            self.save()
+        if self.on_iteration is not None:
+            self.on_iteration(trainer)
+
+    def stop(self):
+        """Saves the step reached (once) on a stop request; returns the TrainingStopped to
+        raise."""
+        if self.saved != self.trainer.steps:
+            self.save()
+        return TrainingStopped(
+            f"stopped by signal {_STOP['signal']} at step {self.trainer.steps} (checkpoint "
+            f"saved); resume with --workdir {self.workdir}",
+            _STOP["signal"],
+        )
+
+    def finish(self):
+        """The final log row and checkpoint (each once), then summary.json; returns the summary."""
+        trainer, config, log = self.trainer, self.config, self.log
+        try:
+            if not (log.rows and int(float(log.rows[-1]["step"])) == trainer.steps):
+                self.evaluate_and_log()
+            if self.saved != trainer.steps:  # the final step is saved once
+                self.save()
+        finally:
+            self.close()
+        # The final values as logged (6 significant digits), whether this process logged the row
+        # or a killed one did: the summary of a resumed run is the uninterrupted run's.
+        last_row = log.rows[-1] if log.rows else {}
+        done = self.converged
+        summary = dict(
+            env=self.env,
+            seed=self.seed,
+            preset=self.preset,
+            steps=trainer.steps,
+            total_steps=config.total_steps,
+            updates=trainer.updates,
+            episodes=trainer.episodes,
+            wall_s=self.wall(),
+            cpu_s=self.cpu(),
+            final_eval_success=_number(last_row.get("eval_success")),
+            final_target_success=_number(last_row.get("target_success")),
+            final_eval_return=_number(last_row.get("eval_return")),
+            converged=done is not None,
+            converged_step=None if done is None else int(float(done["step"])),
+            converged_wall_s=None if done is None else _number(done["wall_s"]),
+            converged_cpu_s=None if done is None else _number(done.get("cpu_s")),
+            stopped_early=bool(self.stopped_early),
+            resumes=trainer.resumes,
+            resumes_exact=trainer.resumes_exact,
+            timers=trainer.timers,
+        )
+        files.write_json_atomic(self.summary_path, summary)
+        return summary
+
+    def close(self):
+        """Closes the progress bar (idempotent)."""
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
 
 
 def _number(value):
