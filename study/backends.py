@@ -7,9 +7,15 @@
   job writes its files under its workdir, which must be on storage that the driver and the
   workers share (the same path everywhere); its result dict is also returned to the driver.
 
-Both backends have the same small interface: `submit(job)`, `has_capacity()`, `busy()`,
+- `PopulationBackend(concurrency, population_size)`: the jobs packed into populations
+  (agents.population: one process trains up to `population_size` agents, their update rounds
+  vmapped), `concurrency` single-threaded population processes at a time (one per core by
+  default).  Each job's result is reported as the job ends; a population process that dies
+  fails its unreported jobs.
+
+The backends have the same small interface: `submit(job)`, `has_capacity()`, `busy()`,
 `next_done() -> (job, Outcome)`, `close()`.  Retries are the driver's (study.run): a failed job
-is resubmitted as a new attempt, so both backends retry the same way.
+is resubmitted as a new attempt, so every backend retries the same way.
 
 Nothing here imports dm_control, JAX or Ray at module level.
 """
@@ -227,6 +233,183 @@ def _sigterm_as_interrupt():
     return lambda: signal.signal(signal.SIGTERM, previous)
 
 
+# --------------------------------------------------------------------------- populations
+
+
+def _population_child(conn, jobs, log_path, parent_pid=None):
+    """Entry point of a spawned population process: trains and evaluates `jobs` together,
+    sending (index, Outcome) for each job as it ends. Its output goes to `log_path`."""
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    os.setpgrp()  # as _local_child: the driver alone stops it
+    if parent_pid is not None:
+        _die_with_parent(parent_pid)
+    from agents.train import install_stop_handlers
+    from study.jobs import _append_log, _Redirect, run_population_jobs
+
+    install_stop_handlers()
+    stamp = time.strftime("%Y-%m-%d %H:%M:%S")
+    for job in jobs:
+        _append_log(
+            job,
+            f"--- {stamp} job start in a population of {len(jobs)} (pid {os.getpid()}); its "
+            f"output: {log_path}",
+        )
+    with _Redirect(log_path):
+        print(f"population of {len(jobs)}: " + ", ".join(j.name for j in jobs), flush=True)
+        run_population_jobs(jobs, lambda index, outcome: conn.send((index, outcome)))
+    conn.close()
+
+
+def population_log_path(jobs):
+    """Where a population process writes its output: `<study_dir>/populations/`, named by its
+    first job and its start time (the study_dir of `<study_dir>/<cell>/seed_<s>` jobs)."""
+    study_dir = os.path.dirname(os.path.dirname(jobs[0].workdir))
+    name = f"{time.strftime('%Y%m%d-%H%M%S')}-{jobs[0].cell}-seed_{jobs[0].seed}-n{len(jobs)}.log"
+    return os.path.join(study_dir, "populations", name)
+
+
+def pack(jobs, groups, size):
+    """Splits `jobs` (in order) into at most `groups` populations of at most `size` jobs, as
+    even as possible; jobs beyond groups * size are left out. Jobs of other presets or
+    overrides never share a population (they would differ in config)."""
+    by_config = {}
+    for job in jobs:
+        by_config.setdefault((job.preset, tuple(job.overrides)), []).append(job)
+    out = []
+    for same in by_config.values():
+        count = min(groups - len(out), -(-len(same) // size))
+        if count <= 0:
+            break
+        same = same[: count * size]
+        base, extra = divmod(len(same), count)
+        at = 0
+        for k in range(count):
+            n = base + (k < extra)
+            out.append(same[at : at + n])
+            at += n
+    return out
+
+
+class PopulationBackend:
+    """The jobs packed into populations, one process each, at most `concurrency` at once.
+
+    Submitted jobs wait until `next_done` starts them: then the waiting jobs are split evenly
+    into as many populations as there are free slots (each at most `population_size`), so
+    N <= concurrency jobs run one per process, as on the local backend. A job that a retry
+    resubmits joins a later population.
+    """
+
+    def __init__(self, concurrency, population_size, single_threaded=True):
+        import multiprocessing
+
+        if int(concurrency) < 1:
+            raise ValueError(f"concurrency must be >= 1, got {concurrency!r}")
+        if int(population_size) < 1:
+            raise ValueError(f"population_size must be >= 1, got {population_size!r}")
+        self.concurrency, self.population_size = int(concurrency), int(population_size)
+        self.single_threaded = bool(single_threaded)
+        self._ctx = multiprocessing.get_context("spawn")
+        self._waiting = []  # submitted jobs not started yet
+        self._running = {}  # receiving connection -> [process, jobs, unreported indices, log]
+        self._done = []  # (job, Outcome) received or made, not yet returned
+        self._exiting = []  # processes that reported every job (ending)
+        self._restore_sigterm = _sigterm_as_interrupt()
+
+    def has_capacity(self):
+        free = self.concurrency - len(self._running)
+        return len(self._waiting) < free * self.population_size
+
+    def busy(self):
+        return bool(self._waiting or self._running or self._done)
+
+    def submit(self, job):
+        self._waiting.append(job)
+
+    def _start_waiting(self):
+        free = self.concurrency - len(self._running)
+        if not self._waiting or free <= 0:
+            return
+        for jobs in pack(self._waiting, free, self.population_size):
+            log_path = population_log_path(jobs)
+            os.makedirs(os.path.dirname(log_path), exist_ok=True)
+            receive, send = self._ctx.Pipe(duplex=False)
+            process = self._ctx.Process(
+                target=_population_child,
+                args=(send, jobs, log_path, os.getpid()),
+                name=f"arm-study population {jobs[0].name}+{len(jobs) - 1}",
+                daemon=False,
+            )
+            with _environment(job_thread_env() if self.single_threaded else {}):
+                process.start()
+            send.close()
+            self._running[receive] = [process, jobs, set(range(len(jobs))), log_path]
+            started = {id(j) for j in jobs}
+            self._waiting = [j for j in self._waiting if id(j) not in started]
+
+    def next_done(self):
+        from multiprocessing.connection import wait
+
+        self._start_waiting()
+        while not self._done:
+            ready = wait(list(self._running))[0]
+            entry = self._running[ready]
+            process, jobs, unreported, log_path = entry
+            try:
+                index, outcome = ready.recv()
+            except (EOFError, OSError):
+                del self._running[ready]
+                ready.close()
+                process.join()
+                code = process.exitcode
+                how = (
+                    f"killed by signal {-code}"
+                    if code is not None and code < 0
+                    else f"exit code {code}"
+                )
+                for index in sorted(unreported):
+                    self._done.append(
+                        (
+                            jobs[index],
+                            Outcome(
+                                False,
+                                error=f"the population process died ({how}) before reporting "
+                                f"this job's result; see {log_path}",
+                            ),
+                        )
+                    )
+                continue
+            unreported.discard(index)
+            self._done.append((jobs[index], outcome))
+            if not unreported:  # all reported: the process is ending, its slot is free
+                del self._running[ready]
+                ready.close()
+                self._exiting.append(process)
+        self._exiting = [p for p in self._exiting if p.is_alive()]
+        return self._done.pop(0)
+
+    def close(self):
+        """Stops the population processes still running: SIGTERM, i.e. a checkpoint of the step
+        each agent reached, SIGKILL after STOP_GRACE_S."""
+        for process, *_ in self._running.values():
+            process.terminate()
+        deadline = time.monotonic() + STOP_GRACE_S
+        for receive, (process, *_) in list(self._running.items()):
+            process.join(max(0.0, deadline - time.monotonic()))
+            if process.is_alive():
+                process.kill()
+                process.join()
+            receive.close()
+        self._running.clear()
+        self._waiting.clear()
+        for process in self._exiting:
+            process.join(STOP_GRACE_S)
+            if process.is_alive():
+                process.kill()
+                process.join()
+        self._exiting.clear()
+        self._restore_sigterm()
+
+
 # --------------------------------------------------------------------------- Ray
 
 
@@ -296,13 +479,19 @@ def _ray_job(job):
     return run_job_captured(job)
 
 
-BACKENDS = ("local", "ray")
+BACKENDS = ("local", "population", "ray")
+
+DEFAULT_POPULATION_SIZE = 8
+"""Agents per population process by default. Memory bounds it: an agent's replay holds up to
+~0.42 GB at the study and paper presets (1e6 transitions of 48 + 48 + 6 + 1 floats)."""
 
 
-def make_backend(name, concurrency=1, ray_address=None, ray_num_cpus=1):
+def make_backend(name, concurrency=1, ray_address=None, ray_num_cpus=1, population_size=None):
     """The backend called `name` (one of BACKENDS)."""
     if name == "local":
         return LocalBackend(concurrency)
+    if name == "population":
+        return PopulationBackend(concurrency, population_size or DEFAULT_POPULATION_SIZE)
     if name == "ray":
         return RayBackend(ray_address, ray_num_cpus)
     raise ValueError(f"unknown backend {name!r}; valid: {BACKENDS}")

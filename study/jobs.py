@@ -140,11 +140,7 @@ def run_job(job: Job) -> dict:
     evaluation), metrics (the evaluation's metrics dict), figures.
     """
     start = time.perf_counter()
-    if job.attempt < job.fail_attempts:
-        raise InjectedFailure(
-            f"injected failure of {job.name}, attempt {job.attempt} "
-            f"(fails while attempt < {job.fail_attempts})"
-        )
+    _check_injected_failure(job)
     os.environ.setdefault("MUJOCO_GL", "egl")  # before the first dm_control import
     # Held over training and evaluation (train takes it again, re-entrantly): a rerun of the
     # study never works beside a job process that outlived its driver.
@@ -152,9 +148,16 @@ def run_job(job: Job) -> dict:
         return _run_job_locked(job, start)
 
 
+def _check_injected_failure(job):
+    if job.attempt < job.fail_attempts:
+        raise InjectedFailure(
+            f"injected failure of {job.name}, attempt {job.attempt} "
+            f"(fails while attempt < {job.fail_attempts})"
+        )
+
+
 def _run_job_locked(job, start):
-    from agents.train import TrainingStopped, stop_requested, train
-    from analysis.evaluate import evaluate_workdir
+    from agents.train import train
 
     resumed_from = checkpoint_step(job.workdir)
     t0 = time.perf_counter()
@@ -167,6 +170,20 @@ def _run_job_locked(job, start):
         progress=False,
         on_iteration=progress_writer(job.workdir),
     )
+    return evaluate_trained(job, summary, resumed_from, start, t0)
+
+
+def evaluate_trained(job, summary, resumed_from, start, train_start):
+    """The job after its training: evaluation, then its result dict (see `run_job`), also
+    written to job.json. Called under the job's workdir lock.
+
+    summary: its training's summary.json content. resumed_from: the checkpoint step training
+    resumed from. start, train_start: time.perf_counter() at the job's and at its training's
+    start.
+    """
+    from agents.train import TrainingStopped, stop_requested
+    from analysis.evaluate import evaluate_workdir
+
     t1 = time.perf_counter()
     if stop_requested() is not None:  # the driver is stopping: no evaluation to cut short
         raise TrainingStopped(f"{job.name}: stopped before evaluation", stop_requested())
@@ -186,7 +203,7 @@ def _run_job_locked(job, start):
             seed=job.seed,
             attempt=job.attempt,
             resumed_from_step=resumed_from,
-            train_s=t1 - t0,
+            train_s=t1 - train_start,
             train_wall_s=summary.get("wall_s"),
             steps=summary.get("steps"),
             updates=summary.get("updates"),
@@ -204,6 +221,82 @@ def _run_job_locked(job, start):
         os.path.join(job.workdir, "job.json"), {k: v for k, v in result.items() if k != "metrics"}
     )
     return result
+
+
+def run_population_jobs(jobs: List[Job], report) -> None:
+    """Trains `jobs` (one preset and overrides) as one population (agents.population) and
+    evaluates each as soon as its training ends; `report(index, Outcome)` once per job, as it
+    ends (a job with an injected failure at once). The population stops, after a checkpoint of
+    every agent, on a stop request; its unreported jobs are then reported as failed.
+
+    A job's result dict is `run_job`'s; train_s counts from the population's start.
+    """
+    from agents.population import Member, train_population
+
+    start = time.perf_counter()
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    reported = set()
+
+    def send(index, outcome):
+        reported.add(index)
+        report(index, outcome)
+
+    def failure(index, text):
+        _append_log(jobs[index], text)
+        send(index, Outcome(False, error=last_lines(text)))
+
+    members, indices = [], []
+    for index, job in enumerate(jobs):
+        try:
+            _check_injected_failure(job)
+        except InjectedFailure:
+            failure(index, traceback.format_exc())
+            continue
+        members.append(
+            Member(
+                job.workdir,
+                job.cell,
+                job.seed,
+                job.preset,
+                tuple(job.overrides),
+                on_iteration=progress_writer(job.workdir),
+            )
+        )
+        indices.append(index)
+    resumed_from = {i: checkpoint_step(jobs[i].workdir) for i in indices}
+    train_start = time.perf_counter()
+
+    def finished(k, summary):
+        # Evaluated under the job's lock; reported once train_population has released it.
+        index = indices[k]
+        try:
+            result = evaluate_trained(jobs[index], summary, resumed_from[index], start, train_start)
+        except Exception:  # noqa: BLE001 -- this job's failure
+            text = traceback.format_exc()
+            _append_log(jobs[index], text)
+            return lambda: send(index, Outcome(False, error=last_lines(text)))
+        return lambda: send(index, Outcome(True, result))
+
+    def failed(k, error):
+        text = "".join(traceback.format_exception(type(error), error, error.__traceback__))
+        failure(indices[k], text)
+
+    try:
+        if members:
+            train_population(members, progress=False, on_finished=finished, on_failed=failed)
+    except BaseException:  # noqa: BLE001 -- every job still running fails with the population
+        text = traceback.format_exc()
+        print(text, file=sys.stderr)
+        for index in range(len(jobs)):
+            if index not in reported:
+                failure(index, f"the population of {len(jobs)} job(s) failed:\n{text}")
+
+
+def _append_log(job, text):
+    """Appends `text` to the job's job.log (a population's own output goes to its log)."""
+    os.makedirs(job.workdir, exist_ok=True)
+    with open(os.path.join(job.workdir, "job.log"), "a") as f:
+        f.write(text if text.endswith("\n") else text + "\n")
 
 
 class _Redirect:

@@ -3,6 +3,7 @@ r"""The factorial study: cells x seeds, each trained then evaluated, and one rep
   python -m study --cells 'baseline_pos_id*' --seeds 1          # 4 cells, study preset
   python -m study --cells 'hybrid_*' --seeds 3 --preset paper --backend ray \
       --ray_address auto --study_dir /shared/study
+  python -m study --cells '*' --seeds 1 --backend population --population_size 24
   python -m study --study_dir runs/study --status   # every job's state, any time
 
 (`arm-study` and `python -m analysis.study` are the same command.)  While jobs run, the driver
@@ -154,6 +155,7 @@ def run_study(
     retries=2,
     inject_failures: Optional[Mapping[str, int]] = None,
     progress_every: float = PROGRESS_EVERY_S,
+    population_size=None,
 ) -> dict:
     """Runs the selected (cell, seed) jobs not finished yet, then writes the report.
 
@@ -164,9 +166,11 @@ def run_study(
       cells: list of names or comma-separated patterns (see select_cells); None = all 48.
       seeds: list of seeds.  preset, overrides: training (agents.train).  rollouts, video:
         evaluation.  backend: 'local' (concurrency single-threaded processes, default one per
-        core) or 'ray' (ray_address '' = a local instance; ray_num_cpus per task).  retries:
-        extra attempts of a failed job.  inject_failures: test hook {cell pattern: attempts
-        that fail}.
+        core), 'population' (concurrency single-threaded processes, each training up to
+        population_size jobs as one agents.population; default
+        backends.DEFAULT_POPULATION_SIZE) or 'ray' (ray_address '' = a local instance;
+        ray_num_cpus per task).  retries: extra attempts of a failed job.  inject_failures:
+        test hook {cell pattern: attempts that fail}.
 
     Returns:
       dict(report (path), results (finished jobs in the study dir), failures (this run's),
@@ -186,6 +190,12 @@ def run_study(
         raise ValueError(f"retries must be >= 0, got {retries!r}")
     if int(rollouts) < 1:
         raise ValueError(f"rollouts must be >= 1, got {rollouts!r}")
+    if population_size is not None and backend != "population":
+        raise ValueError(
+            f"population_size is a setting of the population backend, not of {backend!r}"
+        )
+    if population_size is not None and int(population_size) < 1:
+        raise ValueError(f"population_size must be >= 1, got {population_size!r}")
     apply_overrides(get_preset(preset), overrides)  # a bad preset / --set fails here, not 48x
     if concurrency is None:
         concurrency = os.cpu_count() or 1  # single-threaded jobs: one per core
@@ -222,11 +232,19 @@ def run_study(
         f"{len(cells)} cell(s) x {len(seeds)} seed(s): {len(skipped)} finished, "
         f"{len(todo)} to run on {backend}"
         + (f" ({concurrency} at a time)" if backend == "local" else "")
+        + (
+            f" (populations of up to {population_size or backends.DEFAULT_POPULATION_SIZE} "
+            f"jobs, {concurrency} at a time)"
+            if backend == "population"
+            else ""
+        )
     )
 
     failures = []
     if todo:
-        runner = backends.make_backend(backend, concurrency, ray_address, ray_num_cpus)
+        runner = backends.make_backend(
+            backend, concurrency, ray_address, ray_num_cpus, population_size
+        )
         queue, done, total = list(todo), 0, len(todo)
         reporter = ProgressReporter(progress_every)
         try:
@@ -328,7 +346,17 @@ def _define_flags():
     flags.DEFINE_string("study_dir", "runs/study", "directory of the study (jobs and report)")
     flags.DEFINE_enum("backend", "local", list(backends.BACKENDS), "where jobs run")
     flags.DEFINE_integer(
-        "concurrency", None, "local backend: single-threaded jobs at once (default: one per core)"
+        "concurrency",
+        None,
+        "local backend: single-threaded jobs at once; population backend: single-threaded "
+        "population processes at once (default: one per core)",
+    )
+    flags.DEFINE_integer(
+        "population_size",
+        None,
+        "population backend: jobs trained together in one process, their update rounds "
+        f"vmapped (default {backends.DEFAULT_POPULATION_SIZE}; each agent's replay takes up to "
+        "~0.42 GB at the study and paper presets)",
     )
     flags.DEFINE_string(
         "ray_address",
@@ -361,6 +389,7 @@ def main(argv=None):
             FLAGS.ray_address,
             FLAGS.ray_num_cpus,
             FLAGS.retries,
+            population_size=FLAGS.population_size,
         )
         print(out["report"])
         if out["failures"]:
