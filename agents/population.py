@@ -7,24 +7,31 @@ r"""A population: P agents (environments and/or seeds, one TrainConfig) trained 
       --set total_steps=6000000                                # resume or extend these runs
 
 Each lockstep iteration steps every agent's W environments (each agent's own `Trainer`, one
-after the other), then runs the update rounds that are due as one call of
-`jax.jit(jax.vmap(round))` over the agents' stacked `LearnerState`s, so the learner's matmuls
-batch over agents (on a GPU: one kernel for P agents instead of P small ones).
+after the other), then runs the update rounds that are due as one jitted call over the agents'
+stacked `LearnerState`s (`make_population_round`): `jax.vmap` of the round on an accelerator
+(the learner's matmuls batched over agents: one kernel for P agents instead of P small ones),
+`jax.lax.map` on a CPU (the agents' rounds one after the other inside the call, which is as
+fast as separate processes there and bit-identical to the unbatched round).
 
 Each agent is an `agents.train` run: its workdir gets the same files in the same formats
 (config.json, log.csv, checkpoints/, policy.npz, summary.json) under the same lock
-(agents.files.WorkdirLock), written by the same `agents.train.TrainingRun` bookkeeping, so
-`python -m agents.train --workdir W` resumes or extends any of them alone, and a population
-resumes runs that `agents.train` began. Per agent, the sequence of random draws and updates is
-that of its single run; only the vmapped XLA arithmetic may differ from the unbatched round in
-the last bits (tests/test_population.py). Agents that finish (step budget, or
-stop_after_converged) drop out and the rest go on; a SIGTERM/SIGINT stops all of them after a
-checkpoint of the step each reached.
+(agents.files.WorkdirLock), written by the same `agents.train.TrainingRun` bookkeeping and the
+Trainer's own checkpoint state (exact resume included), so `python -m agents.train --workdir W`
+resumes or extends any of them alone, and a population resumes runs that `agents.train` began.
+Per agent, the sequence of random draws and updates is that of its single run: with 'map' the
+run is its single run bit for bit, with 'vmap' equal to float32 rounding
+(tests/test_population.py). Agents that finish (step budget, or stop_after_converged) drop
+out and the rest go on; a SIGTERM/SIGINT stops all of them after a checkpoint of the step
+each reached.
+
+On a CPU, run a population single-threaded (XLA_FLAGS="--xla_cpu_multi_thread_eigen=false
+intra_op_parallelism_threads=1") and one per core, as the study's `population` backend does:
+one multi-threaded population was slower here (BUILD_NOTES.md, "Population learner").
 
 Log columns per agent: wall_s is the population's wall-clock time (the agents train
 concurrently); cpu_s is the agent's share of the process CPU time (its own acting,
-simulation, evaluation and checkpoints, plus an equal share of each vmapped round it was part
-of).
+simulation, evaluation and checkpoints, plus an equal share of each population round it was
+part of).
 """
 
 import dataclasses
@@ -91,7 +98,7 @@ def check_same_config(configs, names):
     if differences:
         raise ValueError(
             "the agents of a population must have the same TrainConfig apart from env and "
-            "seed (one vmapped learner, one schedule); these differ:\n  "
+            "seed (one stacked learner, one schedule); these differ:\n  "
             + "\n  ".join(differences)
             + "\ntrain them in separate populations (or with agents.train)"
         )

@@ -150,50 +150,69 @@ def _population_rates(p, config, rng, rounds_of, run_single, rounds):
     return line
 
 
-def loop_worker(size, populations, seconds, warmup_steps):
+def loop_worker(size, populations, seconds, warmup_steps, windows=6):
     """Prints one JSON line per P: env steps/s and agent-updates/s across a population of P
-    arm_suite agents in the training loop (collect, vmapped round), after the first round."""
+    arm_suite agents in the training loop (collect, population round), after the first round.
+    Every population is built and warmed first, then timed in `windows` turns of seconds /
+    windows each, the populations taking turns (the load of a shared machine hits all alike).
+    """
     from agents.config import TrainConfig
 
     mpo = sizes(size).replace(steps_before_batches=warmup_steps, replay_size=20_000)
     config = TrainConfig(mpo=mpo, num_envs=10, target_distribution="joint")
-    for p in populations:
-        line = _loop_rates(p, config, seconds)
-        print(json.dumps(dict(line, size=size)), flush=True)
+    loops = [_Loop(p, config) for p in populations]
+    for _ in range(windows):
+        for loop in loops:
+            loop.run(seconds / windows)
+    for loop in loops:
+        print(json.dumps(dict(loop.rates(), size=size)), flush=True)
 
 
-def _loop_rates(p, config, seconds):
-    """{p, steps_per_s, updates_per_s (across the population), shares (of wall time)}."""
-    import arm_suite
-    from agents.loop import Trainer
-    from agents.population import StackedLearners
+class _Loop:
+    """P arm_suite agents (different cells, 10 envs each) stepped as agents.population does."""
 
-    trainers = [Trainer(arm_suite.ALL[i % len(arm_suite.ALL)], i, config) for i in range(p)]
-    learners = StackedLearners(trainers, config.mpo)
+    def __init__(self, p, config):
+        import arm_suite
+        from agents.loop import Trainer
+        from agents.population import StackedLearners
 
-    def iteration():
-        for trainer in trainers:
+        self.p = p
+        self.trainers = [
+            Trainer(arm_suite.ALL[i % len(arm_suite.ALL)], i, config) for i in range(p)
+        ]
+        self.learners = StackedLearners(self.trainers, config.mpo)
+        while min(t.updates for t in self.trainers) == 0:  # DEP warm-up, the compiling round
+            self.iteration()
+        for trainer in self.trainers:
+            trainer.timers = {"learner": 0.0, "acting": 0.0, "simulation": 0.0}
+        self.wall = self.steps = self.updates = 0.0
+
+    def iteration(self):
+        for trainer in self.trainers:
             trainer.collect()
-        due = [t for t in trainers if t.update_due()]
+        due = [t for t in self.trainers if t.update_due()]
         if due:
-            learners.update(due)
+            self.learners.update(due)
 
-    while min(t.updates for t in trainers) == 0:  # DEP warm-up, then the compiling round
-        iteration()
-    for trainer in trainers:
-        trainer.timers = {"learner": 0.0, "acting": 0.0, "simulation": 0.0}
-    steps0 = sum(t.steps for t in trainers)
-    updates0 = sum(t.updates for t in trainers)
-    start = time.perf_counter()
-    while time.perf_counter() - start < seconds:
-        iteration()
-    wall = time.perf_counter() - start
-    return {
-        "p": p,
-        "steps_per_s": (sum(t.steps for t in trainers) - steps0) / wall,
-        "updates_per_s": (sum(t.updates for t in trainers) - updates0) / wall,
-        "shares": {k: sum(t.timers[k] for t in trainers) / wall for k in trainers[0].timers},
-    }
+    def run(self, seconds):
+        steps = sum(t.steps for t in self.trainers)
+        updates = sum(t.updates for t in self.trainers)
+        start = time.perf_counter()
+        while time.perf_counter() - start < seconds:
+            self.iteration()
+        self.wall += time.perf_counter() - start
+        self.steps += sum(t.steps for t in self.trainers) - steps
+        self.updates += sum(t.updates for t in self.trainers) - updates
+
+    def rates(self):
+        """{p, steps_per_s, updates_per_s (across the population), shares (of wall time)}."""
+        timers = self.trainers[0].timers
+        return {
+            "p": self.p,
+            "steps_per_s": self.steps / self.wall,
+            "updates_per_s": self.updates / self.wall,
+            "shares": {k: sum(t.timers[k] for t in self.trainers) / self.wall for k in timers},
+        }
 
 
 # ------------------------------------------------------------------------------ the driver
@@ -297,24 +316,29 @@ def main():
                 _keep_best(single, rows)
                 populations_arg = "--populations=" + ",".join(map(str, populations))
                 _keep_best(device, _worker(common + [populations_arg], {}))
-        u1 = max(row["single"] for row in single.values())
+        # Each P's rates against the u1 timed alternately with them, in the same process.
+        u1_best = max(row["single"] for row in single.values())
         print(
             f"\n[{size}] u1 (one agent, unbatched round, 1 thread"
             + (", pinned to one core" if pin is not None else "")
-            + "): "
-            f"{u1:.1f} updates/s; P separate single-threaded processes on {cores} cores: "
-            f"min(P, {cores}) * u1"
+            + f"): up to {u1_best:.1f} updates/s; P separate single-threaded processes on "
+            f"{cores} cores: min(P, {cores}) * u1, u1 timed alternately with each population"
         )
         for p in populations:
+            row = single[(size, math.ceil(p / cores))] if backend == "cpu" else None
+            u1 = row["single"] if row is not None else u1_best
             apart = min(p, cores) * u1
             cells = [f"P={p:3d}: separate {apart:8.1f}"]
             for batching in batchings:
                 if backend == "cpu":
-                    rate = min(p, cores) * single[(size, math.ceil(p / cores))][batching]
+                    rate = min(p, cores) * row[batching]
                     cells.append(f"1-thread {batching} per core {rate:8.1f} (x{rate / apart:.2f})")
-                    if (size, p) in threaded:
+                    if (size, p) in threaded:  # another process: against the best u1
                         rate = threaded[(size, p)][batching]
-                        cells.append(f"{cores}-thread {batching} {rate:8.1f} (x{rate / apart:.2f})")
+                        apart_best = min(p, cores) * u1_best
+                        cells.append(
+                            f"{cores}-thread {batching} {rate:8.1f} (x{rate / apart_best:.2f})"
+                        )
                 else:
                     row = device[(size, p)]
                     rate = row[batching]

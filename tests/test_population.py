@@ -7,15 +7,16 @@ Every process killed here was started here.
 import csv
 import json
 import os
-import shutil
 import signal
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
 
 from agents import checkpoint as ckpt
+from agents import files as files_lib
 from agents import population as pop_lib
 from agents import train as train_lib
 from agents.population import Member
@@ -123,20 +124,25 @@ def test_killed_population_resumes_and_its_runs_go_on_with_agents_train(tmp_path
     steps = [ckpt.load(ckpt.latest(os.path.join(w, "checkpoints")))[1]["steps"] for w in workdirs]
     assert steps == [750, 500]
 
-    # The same checkpoints resumed apart, by agents.train: what the population must reproduce.
-    apart = [str(tmp_path / "apart" / os.path.basename(os.path.dirname(w))) for w in workdirs]
-    for w, a in zip(workdirs, apart):
-        shutil.copytree(w, a)
-        train_lib.train(a, progress=False)
-
     resumed = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
     assert resumed.returncode == 0, resumed.stderr[-3000:]
     lines = [json.loads(line) for line in resumed.stdout.splitlines() if line.startswith("{")]
     assert [(r["workdir"], r["steps"]) for r in lines] == [(w, 1000) for w in workdirs]
-    for w, a in zip(workdirs, apart):
+
+    # What the population must reproduce: the uninterrupted runs, apart, by agents.train. With
+    # exact resume (agents.loop) and the CPU's 'map' round, bit for bit.
+    exact = pop_lib.default_batching() == "map"
+    for (env, seed), w in zip(AGENTS, workdirs):
+        apart = str(tmp_path / "apart" / env)
+        train_lib.train(
+            apart, env=env, seed=seed, preset="tiny", overrides=OUT_OF_PHASE, progress=False
+        )
         assert [int(r["step"]) for r in _rows(w)] == [250, 500, 750, 1000]  # no duplicates
         assert not [n for n in os.listdir(os.path.join(w, "checkpoints")) if "tmp" in n]
-        _assert_same_run(w, a)
+        inexact = _assert_same_run(w, apart)
+        assert inexact == [] or not exact, inexact
+        summary = json.load(open(os.path.join(w, "summary.json")))
+        assert summary["resumes"] == 1 and summary["resumes_exact"] is True
 
     # Each run goes on alone with plain agents.train: resumed as finished, then extended.
     for w in workdirs:
@@ -234,3 +240,53 @@ def test_study_population_backend_runs_two_jobs_in_one_process(tmp_path):
         assert "population" in open(os.path.join(workdir, "job.log")).read()
     assert len(pids) == 1  # both trained in one process
     assert os.path.exists(out["report"])
+
+
+def test_killed_study_driver_stops_its_population_after_a_checkpoint_of_every_agent(tmp_path):
+    """SIGKILL of a study driver on the population backend: the population process (its child)
+    gets SIGTERM, saves every agent at the step it reached, frees their workdirs and ends."""
+    from study import backends
+
+    cells = [env for env, _ in AGENTS]
+    study_dir = str(tmp_path / "study")
+    workdirs = [os.path.join(study_dir, cell, "seed_0") for cell in cells]
+    cmd = [sys.executable, "-m", "study", f"--cells={','.join(cells)}", "--seeds=1"]
+    cmd += ["--preset=tiny", "--set=total_steps=1000000", "--set=eval_every=1000000"]
+    cmd += ["--set=checkpoint_every=1000000", "--set=mpo.steps_before_batches=100000000"]
+    cmd += ["--rollouts=2", "--novideo", "--backend=population", "--concurrency=1"]
+    cmd += ["--population_size=2", "--retries=0", f"--study_dir={study_dir}"]
+    env = {k: v for k, v in os.environ.items() if k not in backends.JOB_THREAD_ENV}
+    driver = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
+    pid = None
+    try:
+        _wait_for(
+            lambda: all(os.path.exists(os.path.join(w, "progress.json")) for w in workdirs),
+            600,
+            "both agents to train",
+        )
+        pid = files_lib.read_lock_holder(workdirs[0])
+        assert pid == files_lib.read_lock_holder(workdirs[1])  # one population process
+        assert pid != driver.pid and backends._pid_alive(pid)
+        driver.kill()
+        driver.wait(timeout=60)
+        _wait_for(lambda: not backends._pid_alive(pid), 300, f"population process {pid} to end")
+    finally:
+        if driver.poll() is None:
+            driver.kill()
+            driver.wait()
+        if pid is not None and backends._pid_alive(pid):
+            os.kill(pid, signal.SIGKILL)
+    for w in workdirs:
+        _, meta = ckpt.load(ckpt.latest(os.path.join(w, "checkpoints")))
+        assert meta["steps"] > 0  # saved at the step it reached, not at a checkpoint interval
+        with files_lib.WorkdirLock(w):  # free: a rerun can resume it
+            pass
+
+
+def _wait_for(predicate, timeout, what):
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        if predicate():
+            return
+        time.sleep(0.2)
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
