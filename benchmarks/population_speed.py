@@ -1,4 +1,4 @@
-"""Population learner throughput (agents.population): agent-updates/s of one vmapped round
+"""Population learner throughput (agents.population): agent-updates/s of one population round
 over P agents, against P separate single-threaded processes, and env steps/s of the loop.
 
     python benchmarks/population_speed.py                          # the full measurement
@@ -251,13 +251,24 @@ def _keep_best(table, rows):
 
 
 BATCHINGS = ("map", "vmap")
+SIZES = ("study", "paper")
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--sizes", default="study,paper")
-    parser.add_argument("--populations", default="1,2,4,8,16,48")
-    parser.add_argument("--batchings", default="map,vmap", help="population rounds to time")
+    parser = argparse.ArgumentParser(
+        description=" ".join(__doc__.split("\n\n")[0].split()),
+    )
+    parser.add_argument(
+        "--sizes", default="study,paper", help="learner sizes, comma-separated: study, paper"
+    )
+    parser.add_argument(
+        "--populations", default="1,2,4,8,16,48", help="population sizes P, comma-separated"
+    )
+    parser.add_argument(
+        "--batchings",
+        default="map,vmap",
+        help="population rounds to time, comma-separated: " + ", ".join(BATCHINGS),
+    )
     parser.add_argument("--rounds", type=int, default=3, help="timed rounds per P (best of)")
     parser.add_argument("--repeats", type=int, default=1, help="whole measurements (best of)")
     parser.add_argument("--no_all_threads", action="store_true", help="skip the all-threads run")
@@ -268,7 +279,9 @@ def main():
         "cannot move off a busy core; the in-process ratios stay comparable)",
     )
     parser.add_argument("--loop_seconds", type=float, default=30.0, help="0: skip the loop")
-    parser.add_argument("--loop_populations", default="1,2,4,8")
+    parser.add_argument(
+        "--loop_populations", default="1,2,4,8", help="P for the loop part (1 always added)"
+    )
     parser.add_argument("--loop_warmup", type=int, default=1000, help="DEP-only steps per agent")
     parser.add_argument("--worker", choices=("learner", "loop"), help=argparse.SUPPRESS)
     parser.add_argument("--size", help=argparse.SUPPRESS)
@@ -279,6 +292,14 @@ def main():
         os.sched_setaffinity(0, {args.pin})
     populations = [int(p) for p in args.populations.split(",") if p]
     batchings = [b for b in args.batchings.split(",") if b]
+    size_names = [name for name in args.sizes.split(",") if name]
+    for what, given, valid in (
+        ("--batchings", batchings, BATCHINGS),
+        ("--sizes", size_names, SIZES),
+    ):
+        unknown = [name for name in given if name not in valid]
+        if unknown:
+            parser.error(f"{what}: unknown {', '.join(unknown)}; valid: {', '.join(valid)}")
     if args.worker == "learner":
         return learner_worker(args.size, populations, args.rounds, args.baseline, batchings)
     if args.worker == "loop":
@@ -293,7 +314,7 @@ def main():
         f"{os.getloadavg()[0]:.1f} at the start; agent-updates/s, (xN) = against P separate "
         "single-threaded processes"
     )
-    for size in args.sizes.split(","):
+    for size in size_names:
         common = [
             "--worker=learner",
             f"--size={size}",

@@ -176,17 +176,29 @@ class LocalBackend:
     def close(self):
         """Stops jobs still running: SIGTERM, i.e. a checkpoint of the step each reached (a
         rerun resumes them there), SIGKILL after STOP_GRACE_S."""
-        for receive, (process, _) in list(self._running.items()):
-            process.terminate()
-        deadline = time.monotonic() + STOP_GRACE_S
-        for receive, (process, _) in list(self._running.items()):
-            process.join(max(0.0, deadline - time.monotonic()))
-            if process.is_alive():
-                process.kill()
-                process.join()
-            receive.close()
-        self._running.clear()
+        _stop_processes(self._running)
         self._restore_sigterm()
+
+
+def _stop_processes(running):
+    """SIGTERM to every process of `running` ({receiving connection: (process, ...)}), then
+    SIGKILL to those still alive STOP_GRACE_S (s) later; closes the connections and empties
+    `running`."""
+    for process, *_ in running.values():
+        process.terminate()
+    deadline = time.monotonic() + STOP_GRACE_S
+    for receive, (process, *_) in list(running.items()):
+        _join_or_kill(process, deadline)
+        receive.close()
+    running.clear()
+
+
+def _join_or_kill(process, deadline):
+    """Waits for `process` until `deadline` (time.monotonic() s), then SIGKILLs it."""
+    process.join(max(0.0, deadline - time.monotonic()))
+    if process.is_alive():
+        process.kill()
+        process.join()
 
 
 def job_thread_env(environ=None):
@@ -390,22 +402,10 @@ class PopulationBackend:
     def close(self):
         """Stops the population processes still running: SIGTERM, i.e. a checkpoint of the step
         each agent reached, SIGKILL after STOP_GRACE_S."""
-        for process, *_ in self._running.values():
-            process.terminate()
-        deadline = time.monotonic() + STOP_GRACE_S
-        for receive, (process, *_) in list(self._running.items()):
-            process.join(max(0.0, deadline - time.monotonic()))
-            if process.is_alive():
-                process.kill()
-                process.join()
-            receive.close()
-        self._running.clear()
+        _stop_processes(self._running)
         self._waiting.clear()
-        for process in self._exiting:
-            process.join(STOP_GRACE_S)
-            if process.is_alive():
-                process.kill()
-                process.join()
+        for process in self._exiting:  # already ending: no SIGTERM, the same grace
+            _join_or_kill(process, time.monotonic() + STOP_GRACE_S)
         self._exiting.clear()
         self._restore_sigterm()
 

@@ -211,11 +211,14 @@ def test_hold_posture_example_task():
     env.reset()
     idle = np.mean([env.step(np.zeros(6)).reward for _ in range(100)])
     assert controlled > 0.3 and controlled > 3 * idle
-    # And as a script.
+    # And as a script, with this checkout importable as `pip install -e .` makes it (the
+    # script's own folder is examples/, and an installed copy may be another checkout's).
+    path = os.pathsep.join(p for p in (ROOT, os.environ.get("PYTHONPATH")) if p)
     out = subprocess.run(
         [sys.executable, os.path.join(ROOT, "examples", "hold_posture.py"), "--steps", "20"],
         check=True,
         capture_output=True,
         text=True,
+        env=dict(os.environ, PYTHONPATH=path),
     )
     assert "mean reward" in out.stdout

@@ -10,7 +10,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
@@ -20,6 +19,7 @@ from agents import files as files_lib
 from agents import population as pop_lib
 from agents import train as train_lib
 from agents.population import Member
+from tests.test_kill_safety import _wait_for
 
 # Two cells and two seeds: the population's agents differ in both.
 AGENTS = (("baseline_pos_id2", 0), ("hybrid_pos_vel_id3", 1))
@@ -281,12 +281,3 @@ def test_killed_study_driver_stops_its_population_after_a_checkpoint_of_every_ag
         assert meta["steps"] > 0  # saved at the step it reached, not at a checkpoint interval
         with files_lib.WorkdirLock(w):  # free: a rerun can resume it
             pass
-
-
-def _wait_for(predicate, timeout, what):
-    deadline = time.time() + timeout
-    while time.time() < deadline:
-        if predicate():
-            return
-        time.sleep(0.2)
-    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
