@@ -229,7 +229,7 @@ class Trainer:
         self.timers["learner"] += time.perf_counter() - t0
 
     # The pieces of `update` that a population (agents.population) calls around its one
-    # vmapped round for all agents, in the same order.
+    # round for all agents, in the same order.
     def sample_round(self):
         """The next round's batches from the replay: {key: (batch_iterations, batch_size,
         ...)} float32 (see agents.mpo.learning.BATCH_KEYS)."""

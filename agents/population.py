@@ -217,7 +217,7 @@ class StackedLearners:
         trainer.learner = _slice(self._host, self._slots[trainer])
 
     def update(self, due):
-        """One vmapped round for the Trainers in `due`: their `Trainer.update`, together.
+        """One population round for the Trainers in `due`: their `Trainer.update`, together.
         Returns {trainer: CPU s charged to it} (its own sampling and normaliser refresh, plus
         an equal share of the rest); each one's learner timer gets the same split of wall
         time."""
@@ -281,7 +281,7 @@ def train_population(members, progress=True, on_finished=None, on_failed=None, b
     on_failed: optional callable(index, exception) for a member that failed alone (its
       workdir busy or unusable, an error in its environment or bookkeeping): it is dropped
       and the others go on. Without it, such a failure raises. A failure of the shared
-      vmapped round, or a stop request (TrainingStopped, after a checkpoint of every member),
+      population round, or a stop request (TrainingStopped, after a checkpoint of every member),
       always raises.
     batching: how the round runs over the agents, 'vmap' or 'map' (`make_population_round`);
       None: 'map' on a CPU, 'vmap' on an accelerator.
@@ -410,7 +410,7 @@ def _check_same_config_under_lock(agents, config):
 
 
 def _train(agents, config, results, progress, on_finished, fail, batching):
-    """The population's lockstep loop: every agent's W env steps, one vmapped round for the
+    """The population's lockstep loop: every agent's W env steps, one population round for the
     agents due, every agent's bookkeeping (evaluation, log, checkpoint), then the finished
     agents' end (final row, checkpoint, summary.json) and their drop-out."""
     learners = StackedLearners([a.trainer for a in agents], config.mpo, batching)

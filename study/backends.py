@@ -9,9 +9,9 @@
 
 - `PopulationBackend(concurrency, population_size)`: the jobs packed into populations
   (agents.population: one process trains up to `population_size` agents, their update rounds
-  vmapped), `concurrency` single-threaded population processes at a time (one per core by
-  default).  Each job's result is reported as the job ends; a population process that dies
-  fails its unreported jobs.
+  stacked: lax.map on a CPU, vmap on an accelerator), `concurrency` single-threaded
+  population processes at a time (one per core by default).  Each job's result is reported
+  as the job ends; a population process that dies fails its unreported jobs.
 
 The backends have the same small interface: `submit(job)`, `has_capacity()`, `busy()`,
 `next_done() -> (job, Outcome)`, `close()`.  Retries are the driver's (study.run): a failed job

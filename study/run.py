@@ -355,8 +355,9 @@ def _define_flags():
         "population_size",
         None,
         "population backend: jobs trained together in one process, their update rounds "
-        f"vmapped (default {backends.DEFAULT_POPULATION_SIZE}; each agent's replay takes up to "
-        "~0.42 GB at the study and paper presets)",
+        "stacked (lax.map on a CPU, vmap on an accelerator); default "
+        f"{backends.DEFAULT_POPULATION_SIZE} (each agent's replay takes up to ~0.42 GB at the "
+        "study and paper presets)",
     )
     flags.DEFINE_string(
         "ray_address",
