@@ -26,6 +26,7 @@ from agents import train as train_lib
 from agents.loop import Trainer
 from agents.presets import get_preset
 from tests.test_kill_safety import _train_cmd
+from tests.test_training import _Killed
 
 # Timing columns of log.csv: the only ones a resume may change.
 TIMING_COLUMNS = (
@@ -160,14 +161,11 @@ def test_format_1_checkpoint_still_resumes_with_a_warning_and_the_record_says_so
     workdir = str(tmp_path / "run")
     overrides = ["total_steps=1000", "eval_every=500", "checkpoint_every=500"]
 
-    class Killed(Exception):
-        pass
-
     def kill_after_first_checkpoint(trainer):
         if trainer.steps >= 500:
-            raise Killed
+            raise _Killed
 
-    with pytest.raises(Killed):
+    with pytest.raises(_Killed):
         train_lib.train(
             workdir,
             env="baseline_pos_id2",

@@ -59,6 +59,18 @@ def _wait_for(predicate, timeout, what):
     raise AssertionError(f"timed out after {timeout} s waiting for {what}")
 
 
+def _reap(driver, pid):
+    """Test clean-up: kills `driver` (a Popen) if it still runs and process `pid` (None: none)
+    if it is still alive, so a failed assertion leaves no training process behind."""
+    from study import backends
+
+    if driver.poll() is None:
+        driver.kill()
+        driver.wait()
+    if pid is not None and backends._pid_alive(pid):
+        os.kill(pid, signal.SIGKILL)
+
+
 # --------------------------------------------------------------------------------- the lock
 def test_two_trainers_started_together_one_runs_the_other_names_its_pid(tmp_path):
     workdir = str(tmp_path / "run")

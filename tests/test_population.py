@@ -19,7 +19,7 @@ from agents import files as files_lib
 from agents import population as pop_lib
 from agents import train as train_lib
 from agents.population import Member
-from tests.test_kill_safety import _wait_for
+from tests.test_kill_safety import _reap, _wait_for
 
 # Two cells and two seeds: the population's agents differ in both.
 AGENTS = (("baseline_pos_id2", 0), ("hybrid_pos_vel_id3", 1))
@@ -271,11 +271,7 @@ def test_killed_study_driver_stops_its_population_after_a_checkpoint_of_every_ag
         driver.wait(timeout=60)
         _wait_for(lambda: not backends._pid_alive(pid), 300, f"population process {pid} to end")
     finally:
-        if driver.poll() is None:
-            driver.kill()
-            driver.wait()
-        if pid is not None and backends._pid_alive(pid):
-            os.kill(pid, signal.SIGKILL)
+        _reap(driver, pid)
     for w in workdirs:
         _, meta = ckpt.load(ckpt.latest(os.path.join(w, "checkpoints")))
         assert meta["steps"] > 0  # saved at the step it reached, not at a checkpoint interval

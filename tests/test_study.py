@@ -24,6 +24,7 @@ from agents import files
 from analysis import findings as findings_lib
 from analysis import report as report_lib
 from study import backends, jobs, run, status
+from tests.test_kill_safety import _reap, _wait_for
 
 FAST = ["mpo.steps_before_batches=100000"]
 RUN = dict(seeds=[0], preset="tiny", overrides=FAST, rollouts=5, video=False)
@@ -430,15 +431,6 @@ def test_ray_backend_runs_two_cells(tmp_path):
 DRIVER_CELL = "baseline_pos_id2"
 
 
-def _wait_for(predicate, timeout, what):
-    deadline = time.time() + timeout
-    while time.time() < deadline:
-        if predicate():
-            return
-        time.sleep(0.2)
-    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
-
-
 def test_watch_driver_notices_a_dead_driver_including_a_zombie():
     sleeper = subprocess.Popen(["sleep", "60"])
     fired = threading.Event()
@@ -507,11 +499,7 @@ def test_killed_study_driver_leaves_no_job_process(tmp_path, how):
         driver.wait(timeout=180)
         _wait_for(lambda: not backends._pid_alive(job_pid), 180, f"job process {job_pid} to end")
     finally:
-        if driver.poll() is None:
-            driver.kill()
-            driver.wait()
-        if job_pid is not None and backends._pid_alive(job_pid):
-            os.kill(job_pid, signal.SIGKILL)
+        _reap(driver, job_pid)
     # The job stopped cleanly, by a checkpoint of the step it reached ...
     _, meta = ckpt.load(ckpt.latest(os.path.join(workdir, "checkpoints")))
     assert meta["steps"] > 0
