@@ -105,6 +105,8 @@ class Environment:
       notion: episodes end in success by termination); `target_success`/`converged` and the
       success columns are left empty for the others.
     overrides(purpose, config): `make` overrides for 'train', 'eval' or 'fixed_target'.
+    goal_space: None, or callable(env) -> its `agents.hindsight.GoalSpace` (goal-conditioned
+      environments, for hindsight relabelling).
     """
 
     name: str
@@ -113,6 +115,7 @@ class Environment:
     has_dep_sensor: bool
     has_fixed_target: bool
     overrides: Callable = lambda purpose, config: {}
+    goal_space: Optional[Callable] = None
 
 
 def _arm_environment(name):
@@ -137,7 +140,36 @@ def _arm_environment(name):
             return dict(evaluation=True)
         return dict(target_distribution=config.target_distribution)
 
-    return Environment(name, make, interface, True, True, overrides)
+    def goal_space(env):
+        from agents.hindsight import GoalSpace
+        from arm_suite import rewards
+
+        task, slices = env.task, arm_suite.SIGNAL_SLICES
+        # The policy observation is signals[:POLICY_SIZE]: these slices index it unchanged.
+        hand, velocity, acceleration = (
+            slices[k] for k in ("hand_position", "hand_velocity", "hand_acceleration")
+        )
+
+        def success(next_observation, goal):
+            return rewards.success_batch(
+                next_observation[:, hand],
+                goal,
+                task.position_tolerance,
+                task.requirement,
+                next_observation[:, velocity],
+                next_observation[:, acceleration],
+                task.velocity_tolerance,
+                task.acceleration_tolerance,
+            )
+
+        return GoalSpace(
+            goal=slices["goal_position"],
+            achieved=hand,
+            success=success,
+            success_reward=task.reward_weights[0],
+        )
+
+    return Environment(name, make, interface, True, True, overrides, goal_space)
 
 
 def _dm_control_environment(name):

@@ -10,6 +10,7 @@ numpy (measured: a jitted single-state actor call costs 56-61 us, about one env 
 dm_control suite tasks); this module reads only their specs through its `Interface`.
 """
 
+import math
 import time
 
 import jax
@@ -87,6 +88,7 @@ class Trainer:
             act_dim=self.action_dim,
             num_envs=w,
             seed=self.seed,
+            **self._hindsight(mpo),
         )
         self.rng = np.random.default_rng(self.seed)
         # Built even when unused, so that every run's checkpoint holds the same parts.
@@ -109,6 +111,24 @@ class Trainer:
         # start: a resume whose progress was lost to a kill before its next checkpoint is not
         # counted), and whether each rebuilt the interrupted state exactly.
         self.resumes, self.resumes_exact = 0, True
+
+    def _hindsight(self, mpo):
+        """The replay's relabelling arguments (none unless mpo.hindsight_fraction > 0)."""
+        if mpo.hindsight_fraction == 0:
+            return {}
+        if self.environment.goal_space is None:
+            raise ValueError(
+                f"mpo.hindsight_fraction > 0 relabels goals, and {self.env_name} declares no "
+                "goal space (arm_suite cells do); set mpo.hindsight_fraction=0"
+            )
+        env = self.envs[0]
+        # Control steps an episode lasts at most; rounded first so 3.0 s / 0.01 s is 300.
+        horizon = math.ceil(round(self.config.time_limit / env.control_timestep(), 6))
+        return dict(
+            goal_space=self.environment.goal_space(env),
+            hindsight_fraction=mpo.hindsight_fraction,
+            horizon=horizon,
+        )
 
     # ----------------------------------------------------------------------------- acting
     def _observe(self, observation, i, obs, sensor):

@@ -20,13 +20,23 @@ step ``k+j`` with ``j < n``, ``m = j + 1``; it never crosses into the next episo
 A window that is not complete yet (fewer than n steps recorded after k, episode not ended) is
 not sampled. With n = 1 a batch is the plain transition with discount gamma * (1 - terminated).
 Sampling is uniform with replacement over the sampleable transitions.
+
+Hindsight relabelling (`goal_space` and `hindsight_fraction` > 0; `agents.hindsight`): each
+sampled transition is, with that probability, re-scored for a goal its episode achieves at a
+later step (at most `horizon` steps ahead, never past the episode's end) where that goal's
+success test holds; its observations carry the new goal, its window is cut at the first
+success for it. Transitions whose episode achieves no such goal keep their own. Whether each
+step's achieved goal is a candidate is computed once, at `add` (and on load: it is not part
+of the checkpoint).
 """
 
 from __future__ import annotations
 
-from typing import Mapping
+from typing import Mapping, Optional
 
 import numpy as np
+
+from agents import hindsight
 
 __all__ = ["Replay"]
 
@@ -43,6 +53,9 @@ class Replay:
         act_dim: int = 6,
         num_envs: int = 1,
         seed: int | None = None,
+        goal_space: Optional[hindsight.GoalSpace] = None,
+        hindsight_fraction: float = 0.0,
+        horizon: Optional[int] = None,
     ):
         for name, value, low in (
             ("capacity", capacity, 1),
@@ -66,6 +79,20 @@ class Replay:
                 f"Replay capacity // num_envs = {rows} rows must be >= n_step = "
                 f"{n_step}; raise capacity to at least {n_step * num_envs}"
             )
+        if not 0.0 <= float(hindsight_fraction) <= 1.0:
+            raise ValueError(
+                f"Replay hindsight_fraction must be in [0, 1], got {hindsight_fraction!r}"
+            )
+        if hindsight_fraction > 0 and (
+            goal_space is None or not (isinstance(horizon, (int, np.integer)) and horizon >= 1)
+        ):
+            raise ValueError(
+                "Replay hindsight_fraction > 0 needs a goal_space and a horizon (the most "
+                f"steps an episode lasts, an integer >= 1); got {goal_space!r}, {horizon!r}"
+            )
+        self.goal_space = goal_space if hindsight_fraction > 0 else None
+        self.hindsight_fraction = float(hindsight_fraction)
+        self.horizon = int(horizon) if self.goal_space is not None else None
         self.capacity = rows * int(num_envs)
         self.rows = rows
         self.n_step = int(n_step)
@@ -89,6 +116,8 @@ class Replay:
             "terminated": np.zeros((r, w), bool),
             "done": np.zeros((r, w), bool),
         }
+        if self.goal_space is not None:
+            self._data["achievable"] = np.zeros((r, w), bool)
 
     def add(self, obs, action, reward, next_obs, terminated, truncated) -> None:
         """Add one step of all W environments (obs (W, d), action (W, a), reward (W,), ...)."""
@@ -124,6 +153,8 @@ class Replay:
         d["next_observation"][row] = next_obs
         d["terminated"][row] = term
         d["done"][row] = term | np.asarray(truncated, dtype=bool)
+        if self.goal_space is not None:
+            d["achievable"][row] = self.goal_space.achievable(d["next_observation"][row])
         self.total_rows += 1
 
     def __len__(self) -> int:
@@ -180,7 +211,7 @@ class Replay:
             batch["reward"] = d["reward"][rows0, envs]
             batch["discount"] = np.where(term, 0.0, self.gamma).astype(np.float32)
             batch["next_observation"] = d["next_observation"][rows0, envs]
-            return batch
+            return self._relabel(batch, times, envs)
         rows = (times[:, None] + np.arange(n)) % self.rows  # (B, n)
         e = envs[:, None]
         done = d["done"][rows, e]
@@ -194,6 +225,46 @@ class Replay:
         term = d["terminated"][last, envs]
         batch["discount"] = np.where(term, 0.0, self._gammas[m]).astype(np.float32)
         batch["next_observation"] = d["next_observation"][last, envs]
+        return self._relabel(batch, times, envs)
+
+    def _relabel(self, batch, times, envs):
+        """Hindsight relabelling of a hindsight_fraction share of `batch` (in place)."""
+        if self.goal_space is None:
+            return batch  # no random draw: without relabelling the sample stream is unchanged
+        d, space = self._data, self.goal_space
+        pick = np.flatnonzero(self.rng.random(times.size) < self.hindsight_fraction)
+        if pick.size == 0:
+            return batch
+        t, e = times[pick], envs[pick][:, None]
+        future = t[:, None] + np.arange(self.horizon)  # logical times k, k+1, ...
+        rows = future % self.rows
+        # A step is in k's episode if it has been recorded and no episode end came before it.
+        valid = future < self.total_rows
+        valid[:, 1:] &= ~np.logical_or.accumulate(d["done"][rows[:, :-1], e], axis=1)
+        index, found = hindsight.choose_future(valid & d["achievable"][rows, e], self.rng)
+        pick, t, e = pick[found], t[found], e[found]
+        if pick.size == 0:
+            return batch
+        goal = d["next_observation"][rows[found, index[found]], e[:, 0]][:, space.achieved]
+        window = (t[:, None] + np.arange(self.n_step)) % self.rows
+        next_obs = d["next_observation"][window, e]  # (b, n, d)
+        reward, discount, last = hindsight.rescore_windows(
+            space,
+            goal,
+            d["reward"][window, e],
+            d["terminated"][window, e],
+            d["done"][window, e],
+            next_obs,
+            self._gammas,
+        )
+        observation = batch["observation"][pick]
+        observation[:, space.goal] = goal
+        chosen_next = next_obs[np.arange(pick.size), last]
+        chosen_next[:, space.goal] = goal
+        batch["observation"][pick] = observation
+        batch["next_observation"][pick] = chosen_next
+        batch["reward"][pick] = reward
+        batch["discount"][pick] = discount
         return batch
 
     def sample(self, batch_size: int) -> dict:
@@ -246,3 +317,10 @@ class Replay:
                     f"total_rows={total} needs {filled}"
                 )
             self._data[key][:filled] = value
+        if self.goal_space is not None:
+            achievable = self._data["achievable"]
+            for row in range(0, filled, 10_000):  # bounded temporaries on a 1e6 replay
+                chunk = self._data["next_observation"][row : row + 10_000]
+                achievable[row : row + 10_000] = self.goal_space.achievable(
+                    chunk.reshape(-1, self.obs_dim)
+                ).reshape(chunk.shape[:2])

@@ -248,6 +248,12 @@ class ReachTask(composer.Task):
         self._observables["signals"].enabled = observation_mode == "flat"
 
     @property
+    def reward_weights(self):
+        """(c1, c2, c3, c4, c5): c1 scales r_sparse, so a success step earns c1 more than any
+        other step of the same episode (what hindsight relabelling adds to a replayed step)."""
+        return self._weights
+
+    @property
     def root_entity(self):
         return self._arena
 

@@ -66,6 +66,33 @@ def is_success(
     )
 
 
+def success_batch(
+    hand_position,
+    goal_position,
+    position_tolerance,
+    requirement,
+    hand_velocity,
+    hand_acceleration,
+    velocity_tolerance,
+    acceleration_tolerance,
+):
+    """`is_success` over a batch: positions, velocities, accelerations (N, D) in m, m/s, m/s^2;
+    goal_position (N, D) or (D,) m. Returns (N,) bool. For replayed transitions (hindsight
+    relabelling), where a Python loop per row would cost more than the learner."""
+    if requirement not in REQUIREMENTS:
+        raise ValueError(f"unknown requirement {requirement!r}; valid: {REQUIREMENTS}")
+    hand_position = np.asarray(hand_position, np.float64)
+    offset = hand_position - np.asarray(goal_position, np.float64)
+    ok = np.einsum("nd,nd->n", offset, offset) <= position_tolerance**2
+    if requirement != "pos":
+        v = np.asarray(hand_velocity, np.float64)
+        ok &= np.einsum("nd,nd->n", v, v) <= velocity_tolerance**2
+    if requirement == "pos_vel_acc":
+        a = np.asarray(hand_acceleration, np.float64)
+        ok &= np.einsum("nd,nd->n", a, a) <= acceleration_tolerance**2
+    return ok
+
+
 def sparse_reward(success):
     """r_sparse: 0 on success, -1 otherwise (a cost on every step of movement time)."""
     return 0.0 if success else -1.0

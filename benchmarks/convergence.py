@@ -169,17 +169,22 @@ def main():
         jobs = [(args.cells.split(","), seeds)]
         if args.hardest:
             jobs.append(([args.hardest], [int(s) for s in args.hardest_seeds.split(",")]))
-        for cells, job_seeds in jobs:
-            run.run_study(
-                args.study_dir,
-                cells=cells,
-                seeds=job_seeds,
-                preset=args.preset,
-                overrides=args.set,
-                rollouts=args.rollouts,
-                video=False,
-                concurrency=args.concurrency,
-            )
+        from study import backends
+
+        try:
+            for cells, job_seeds in jobs:
+                run.run_study(
+                    args.study_dir,
+                    cells=cells,
+                    seeds=job_seeds,
+                    preset=args.preset,
+                    overrides=args.set,
+                    rollouts=args.rollouts,
+                    video=False,
+                    concurrency=args.concurrency,
+                )
+        except KeyboardInterrupt as e:  # run_study said "interrupted"; the same command resumes
+            sys.exit(backends.exit_status(e))
         rows = [
             job_row(study_jobs.job_dir(args.study_dir, cell, seed))
             for cells, job_seeds in jobs

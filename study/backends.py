@@ -228,6 +228,20 @@ class _environment:
                 os.environ[k] = v
 
 
+class Interrupted(KeyboardInterrupt):
+    """SIGTERM of the driver, as a KeyboardInterrupt (what Ctrl-C raises) that knows its signal."""
+
+    def __init__(self, signum):
+        super().__init__(f"signal {signum}")
+        self.signum = signum
+
+
+def exit_status(interrupt):
+    """The driver's exit status after `interrupt` (KeyboardInterrupt or `Interrupted`): 128 + the
+    signal, the shell's convention for "ended by this signal"."""
+    return 128 + getattr(interrupt, "signum", signal.SIGINT)
+
+
 def _sigterm_as_interrupt():
     """Makes SIGTERM of the driver raise KeyboardInterrupt, so the study's cleanup (stopping
     the jobs) runs as for Ctrl-C; returns the function that restores the old handler. A no-op
@@ -239,7 +253,7 @@ def _sigterm_as_interrupt():
         return lambda: None
 
     def interrupt(signum, frame):
-        raise KeyboardInterrupt(f"signal {signum}")
+        raise Interrupted(signum)
 
     signal.signal(signal.SIGTERM, interrupt)
     return lambda: signal.signal(signal.SIGTERM, previous)

@@ -377,21 +377,26 @@ def main(argv=None):
         if FLAGS.status:
             print(format_status(study_status(FLAGS.study_dir)))
             return
-        out = run_study(
-            FLAGS.study_dir,
-            select_cells(FLAGS.cells),
-            parse_seeds(FLAGS.seeds),
-            FLAGS.preset,
-            FLAGS.set,
-            FLAGS.rollouts,
-            not FLAGS.novideo,
-            FLAGS.backend,
-            FLAGS.concurrency,
-            FLAGS.ray_address,
-            FLAGS.ray_num_cpus,
-            FLAGS.retries,
-            population_size=FLAGS.population_size,
-        )
+        try:
+            out = run_study(
+                FLAGS.study_dir,
+                select_cells(FLAGS.cells),
+                parse_seeds(FLAGS.seeds),
+                FLAGS.preset,
+                FLAGS.set,
+                FLAGS.rollouts,
+                not FLAGS.novideo,
+                FLAGS.backend,
+                FLAGS.concurrency,
+                FLAGS.ray_address,
+                FLAGS.ray_num_cpus,
+                FLAGS.retries,
+                population_size=FLAGS.population_size,
+            )
+        except KeyboardInterrupt as e:
+            # run_study has said "interrupted" and stopped its jobs after their checkpoints; a
+            # traceback would only bury that line.
+            sys.exit(backends.exit_status(e))
         print(out["report"])
         if out["failures"]:
             print(

@@ -482,7 +482,9 @@ def test_killed_study_driver_leaves_no_job_process(tmp_path, how):
         f"--study_dir={study_dir}",
     ]
     env = {k: v for k, v in os.environ.items() if k not in backends.JOB_THREAD_ENV}
-    driver = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
+    driver_out = tmp_path / "driver.out"
+    with open(driver_out, "w") as out:
+        driver = subprocess.Popen(cmd, stdout=out, stderr=subprocess.PIPE, env=env)
     job_pid = None
     try:
         _wait_for(
@@ -507,4 +509,8 @@ def test_killed_study_driver_leaves_no_job_process(tmp_path, how):
     with files.WorkdirLock(workdir):
         pass
     if how == signal.SIGTERM:
-        assert driver.returncode != 0
+        # The driver says so in one line, without a traceback, and exits as stopped by SIGTERM.
+        err = driver.stderr.read().decode()
+        assert "interrupted: stopping running jobs" in driver_out.read_text()
+        assert "Traceback" not in err, err[-2000:]
+        assert driver.returncode == 128 + signal.SIGTERM

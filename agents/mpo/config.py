@@ -74,6 +74,9 @@ class MPOConfig:
     batch_iterations: int = 30
     steps_before_batches: int = 1_000_000
     steps_between_batches: int = 50
+    # Hindsight relabelling (agents.hindsight; not in the paper, 0 = off): the share of each
+    # batch whose goal is replaced by one the episode later achieved.
+    hindsight_fraction: float = 0.0
 
     def __post_init__(self):
         # Every field is checked here, with its valid range in the message, so a bad value
@@ -134,6 +137,11 @@ class MPOConfig:
                 raise ValueError(
                     f"MPOConfig.{name} must be true or false, got {getattr(self, name)!r}"
                 )
+        if not (_is_number(self.hindsight_fraction) and 0.0 <= self.hindsight_fraction <= 1.0):
+            raise ValueError(
+                "MPOConfig.hindsight_fraction must be a number in [0, 1] (0 = off), got "
+                f"{self.hindsight_fraction!r}"
+            )
         if self.std_min > self.std_max:
             raise ValueError(
                 f"MPOConfig.std_min ({self.std_min}) must be <= std_max ({self.std_max})"
