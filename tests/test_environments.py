@@ -94,6 +94,17 @@ ARM_TINY_NO_DEP_LOG = [
 ]
 
 
+LEARNER_COLUMNS = (
+    "critic_loss",
+    "actor_loss",
+    "temperature",
+    "alpha_mean",
+    "alpha_std",
+    "policy_std",
+    "q_mean",
+)
+
+
 def _rows(workdir):
     with open(os.path.join(workdir, "log.csv"), newline="") as f:
         return list(csv.DictReader(f))
@@ -115,7 +126,16 @@ def test_arm_suite_tiny_run_reproduces_the_arm_only_loop(tmp_path, seed, overrid
         progress=False,
     )
     rows = _rows(workdir)
-    assert [{k: row[k] for k in expected[0]} for row in rows] == expected
+    # The loop's columns exactly; the learner's to 1e-3: XLA's CPU numerics differ between
+    # machines in the last printed digit (1.26076 here, 1.26077 there), a real change of the
+    # learner moves them far more.
+    got = [
+        {k: float(row[k]) if k in LEARNER_COLUMNS else row[k] for k in expected[0]} for row in rows
+    ]
+    assert got == [
+        {k: pytest.approx(float(v), rel=1e-3) if k in LEARNER_COLUMNS else v for k, v in e.items()}
+        for e in expected
+    ]
 
 
 def test_arm_action_map_is_tonics_half_shift_bit_for_bit():
