@@ -18,11 +18,15 @@ PRESETS = {
     # updates/step) with 128-128 networks (2.7x the updates/s of 256-256 on this CPU) and
     # 3-step returns (faster propagation of the -0.2/step time cost), to 4e6 steps or 3e5
     # steps past convergence. Training targets uniform in joint space (the whole reachable
-    # workspace): the box leaves DEP no success to learn from in pos_vel_acc cells.
+    # workspace): the box leaves DEP no success to learn from in pos_vel_acc cells. Half of
+    # each batch relabelled with goals the episode achieved with the hand still enough
+    # (agents.hindsight; not the paper's learner): without it no pos_vel_acc or ID 4 cell
+    # converged in 4e6 steps, with it they did in about 1e6 steps after the warm-up.
     "study": TrainConfig(
         mpo=MPOConfig(
             hidden_sizes=(128, 128),
             n_step=3,
+            hindsight_fraction=0.5,
             batch_iterations=5,
             steps_before_batches=1_000_000,
             replay_size=1_000_000,
