@@ -16,6 +16,7 @@ from dm_env import specs
 
 from agents import environments, load_policy
 from agents import train as train_lib
+from agents.loop import METRIC_KEYS
 from agents.mpo.acting import to_env_action
 
 AGENTS_DIR = pathlib.Path(__file__).resolve().parent.parent / "agents"
@@ -94,15 +95,8 @@ ARM_TINY_NO_DEP_LOG = [
 ]
 
 
-LEARNER_COLUMNS = (
-    "critic_loss",
-    "actor_loss",
-    "temperature",
-    "alpha_mean",
-    "alpha_std",
-    "policy_std",
-    "q_mean",
-)
+# The learner's columns of log.csv (its metrics); the rest are the loop's.
+LEARNER_COLUMNS = METRIC_KEYS
 
 
 def _rows(workdir):
