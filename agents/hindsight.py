@@ -51,8 +51,12 @@ def choose_future(candidates, rng):
 
     Returns (index (B,) int, found (B,) bool); index is 0 where a row has no candidate.
     """
-    keys = np.where(candidates, rng.random(candidates.shape), -1.0)
-    return keys.argmax(axis=1), candidates.any(axis=1)
+    # One draw per row: the r-th candidate, r uniform in [0, count) (a key per column costs
+    # 300x the draws for the arm's 3 s episodes).
+    cumulative = np.cumsum(candidates, axis=1, dtype=np.int32)
+    count = cumulative[:, -1]
+    r = (rng.random(count.shape) * count).astype(np.int32)
+    return (cumulative > r[:, None]).argmax(axis=1), count > 0
 
 
 def rescore_windows(goal_space, goal, reward, terminated, done, next_observation, gammas):

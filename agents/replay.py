@@ -117,7 +117,9 @@ class Replay:
             "done": np.zeros((r, w), bool),
         }
         if self.goal_space is not None:
-            self._data["achievable"] = np.zeros((r, w), bool)
+            # Per step: bit 0 episode end (done), bit 1 a relabelling candidate; one array so
+            # that the look-ahead of `_relabel` is one gather.
+            self._data["lookahead"] = np.zeros((r, w), np.uint8)
 
     def add(self, obs, action, reward, next_obs, terminated, truncated) -> None:
         """Add one step of all W environments (obs (W, d), action (W, a), reward (W,), ...)."""
@@ -154,7 +156,9 @@ class Replay:
         d["terminated"][row] = term
         d["done"][row] = term | np.asarray(truncated, dtype=bool)
         if self.goal_space is not None:
-            d["achievable"][row] = self.goal_space.achievable(d["next_observation"][row])
+            d["lookahead"][row] = d["done"][row] | (
+                self.goal_space.achievable(d["next_observation"][row]) << 1
+            )
         self.total_rows += 1
 
     def __len__(self) -> int:
@@ -236,16 +240,22 @@ class Replay:
         if pick.size == 0:
             return batch
         t, e = times[pick], envs[pick][:, None]
-        future = t[:, None] + np.arange(self.horizon)  # logical times k, k+1, ...
-        rows = future % self.rows
+        # Steps k, k+1, ... as indices into the raveled (rows * W,) arrays; int32 (rows * W is
+        # the replay's capacity) halves the look-ahead's memory traffic.
+        offsets = np.arange(self.horizon, dtype=np.int32)
+        rows = (t % self.rows).astype(np.int32)[:, None] + offsets
+        rows = np.where(rows >= self.rows, rows - self.rows, rows)
+        flat = rows * np.int32(self.num_envs) + e.astype(np.int32)
+        look = d["lookahead"].ravel().take(flat)
         # A step is in k's episode if it has been recorded and no episode end came before it.
-        valid = future < self.total_rows
-        valid[:, 1:] &= ~np.logical_or.accumulate(d["done"][rows[:, :-1], e], axis=1)
-        index, found = hindsight.choose_future(valid & d["achievable"][rows, e], self.rng)
+        valid = offsets < (self.total_rows - t)[:, None]
+        valid[:, 1:] &= np.cumsum(look[:, :-1] & 1, axis=1, dtype=np.int32) == 0
+        index, found = hindsight.choose_future(valid & (look >= 2), self.rng)
         pick, t, e = pick[found], t[found], e[found]
         if pick.size == 0:
             return batch
-        goal = d["next_observation"][rows[found, index[found]], e[:, 0]][:, space.achieved]
+        goal_rows = rows[found, index[found]]
+        goal = d["next_observation"][goal_rows, e[:, 0]][:, space.achieved]
         window = (t[:, None] + np.arange(self.n_step)) % self.rows
         next_obs = d["next_observation"][window, e]  # (b, n, d)
         reward, discount, last = hindsight.rescore_windows(
@@ -318,9 +328,10 @@ class Replay:
                 )
             self._data[key][:filled] = value
         if self.goal_space is not None:
-            achievable = self._data["achievable"]
+            look = self._data["lookahead"]
             for row in range(0, filled, 10_000):  # bounded temporaries on a 1e6 replay
                 chunk = self._data["next_observation"][row : row + 10_000]
-                achievable[row : row + 10_000] = self.goal_space.achievable(
-                    chunk.reshape(-1, self.obs_dim)
-                ).reshape(chunk.shape[:2])
+                achievable = self.goal_space.achievable(chunk.reshape(-1, self.obs_dim))
+                look[row : row + 10_000] = self._data["done"][row : row + 10_000] | (
+                    achievable.reshape(chunk.shape[:2]) << 1
+                )
