@@ -50,11 +50,12 @@ def _compile_update_rounds_once():
     loop.make_update_round = original
 
 
-def _trainer(env):
+def _trainer(env, hindsight_fraction=0.0):
     config = get_preset("tiny")
     if not environments.get(env).has_dep_sensor:
         config = dataclasses.replace(config, use_dep=False)
-    return Trainer(env, 3, config)
+    mpo = dataclasses.replace(config.mpo, hindsight_fraction=hindsight_fraction)
+    return Trainer(env, 3, dataclasses.replace(config, mpo=mpo))
 
 
 def _state(trainer):
@@ -92,15 +93,17 @@ def _assert_same(a, b):
 
 
 @pytest.mark.parametrize(
-    "env",
+    "env, hindsight_fraction",
     [
-        "baseline_pos_id2",
-        "hybrid_pos_vel_id2",  # execution noise from the task's random state
-        "dm_control/cartpole-balance",  # a dm_control suite task, no DEP
+        ("baseline_pos_id2", 0.0),
+        ("hybrid_pos_vel_id2", 0.0),  # execution noise from the task's random state
+        ("dm_control/cartpole-balance", 0.0),  # a dm_control suite task, no DEP
+        # relabelling: its look-ahead is rebuilt on load, its draws from the replay's rng
+        ("baseline_pos_id2", 0.5),
     ],
 )
-def test_trainer_restored_from_a_checkpoint_goes_on_exactly(tmp_path, env):
-    original = _trainer(env)
+def test_trainer_restored_from_a_checkpoint_goes_on_exactly(tmp_path, env, hindsight_fraction):
+    original = _trainer(env, hindsight_fraction)
     # 137 iterations of 2 envs: past the warm-up (200 steps, updates running), mid-episode
     # (50-step episodes), with evaluation environments already used once.
     for _ in range(137):
@@ -112,7 +115,7 @@ def test_trainer_restored_from_a_checkpoint_goes_on_exactly(tmp_path, env):
     assert original.updates > 0 and (original._ep_length % 50 != 0).all()
     path = ckpt.save(str(tmp_path), original.steps, original.state_arrays(), original.state_meta())
     arrays, meta = ckpt.load(path)  # through the files: JSON and npz round trips included
-    restored = _trainer(env)
+    restored = _trainer(env, hindsight_fraction)
     restored.load_state(arrays, meta)
     _assert_same(_state(original), _state(restored))
     assert restored.resume_exact, restored.resume_problem
