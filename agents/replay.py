@@ -156,10 +156,13 @@ class Replay:
         d["terminated"][row] = term
         d["done"][row] = term | np.asarray(truncated, dtype=bool)
         if self.goal_space is not None:
-            d["lookahead"][row] = d["done"][row] | (
-                self.goal_space.achievable(d["next_observation"][row]) << 1
-            )
+            d["lookahead"][row] = self._lookahead(d["done"][row], d["next_observation"][row])
         self.total_rows += 1
+
+    def _lookahead(self, done, next_observation):
+        """`lookahead` bytes of steps (..., W): bit 0 done, bit 1 a relabelling candidate."""
+        achievable = self.goal_space.achievable(next_observation.reshape(-1, self.obs_dim))
+        return done | (achievable.reshape(done.shape) << 1)
 
     def __len__(self) -> int:
         return min(self.total_rows, self.rows) * self.num_envs
@@ -330,8 +333,7 @@ class Replay:
         if self.goal_space is not None:
             look = self._data["lookahead"]
             for row in range(0, filled, 10_000):  # bounded temporaries on a 1e6 replay
-                chunk = self._data["next_observation"][row : row + 10_000]
-                achievable = self.goal_space.achievable(chunk.reshape(-1, self.obs_dim))
-                look[row : row + 10_000] = self._data["done"][row : row + 10_000] | (
-                    achievable.reshape(chunk.shape[:2]) << 1
+                chunk = slice(row, row + 10_000)
+                look[chunk] = self._lookahead(
+                    self._data["done"][chunk], self._data["next_observation"][chunk]
                 )
