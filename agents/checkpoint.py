@@ -69,7 +69,7 @@ def _write_json(path, data):
     files.write_json_atomic(path, data)
 
 
-def _steps(directory):
+def saved_steps(directory):
     """Steps of the `step_<n>` directories in `directory`, newest first."""
     if not os.path.isdir(directory):
         return []
@@ -106,7 +106,7 @@ def save(directory, step, arrays, meta, keep=2):
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     files.write_text_atomic(os.path.join(directory, "LATEST"), os.path.basename(final))
-    for old in _steps(directory)[keep:]:
+    for old in saved_steps(directory)[keep:]:
         shutil.rmtree(os.path.join(directory, f"step_{old}"), ignore_errors=True)
     return final
 
@@ -132,7 +132,7 @@ def latest(directory):
     gone: a `step_<n>` name only appears by renaming a complete, fsynced checkpoint. Use
     `restore` to also fall back past a checkpoint that cannot be read.
     """
-    steps = _steps(directory)
+    steps = saved_steps(directory)
     return os.path.join(directory, f"step_{steps[0]}") if steps else None
 
 
@@ -149,7 +149,7 @@ def restore(directory, warn=None):
     if os.path.exists(pointer):
         with open(pointer) as f:
             named = f.read().strip()
-    steps = _steps(directory)
+    steps = saved_steps(directory)
     if named and not os.path.isdir(os.path.join(directory, named)) and warn is not None:
         warn(
             f"{pointer} names {named!r}, which does not exist (a kill during a save); "
