@@ -10,7 +10,6 @@ agents.train --workdir NEW` then trains it like any resumed run. The source is n
     python -m agents.fork --source W --step 1000000 --workdir W2 --set mpo.hindsight_fraction=0.8
 """
 
-import csv
 import json
 import os
 import shutil
@@ -32,10 +31,10 @@ def fork(source, destination, step=None, overrides=()):
     with `overrides` ("field=value" strings) applied to its settings; returns the step.
 
     The new settings must fit the checkpoint (network sizes, replay size, number of
-    environments are in its arrays): the checkpoint is restored into a trainer built with them
-    before anything is written, so a fork that could not be resumed is refused (ValueError) and
-    leaves nothing behind. The fork appears at `destination` in one rename, complete or not at
-    all.
+    environments are in its arrays): the copied checkpoint is restored into a trainer built
+    with them before the fork is put in place, so a fork that could not be resumed is refused
+    (ValueError) and leaves nothing behind. The fork appears at `destination` in one rename,
+    complete or not at all.
     """
     if not os.path.exists(os.path.join(source, "config.json")):
         raise ValueError(f"{source} holds no run (no config.json): give a run's workdir as source")
@@ -55,30 +54,25 @@ def fork(source, destination, step=None, overrides=()):
             f"the fork would start at step {step}, at or past its budget total_steps="
             f"{new_config.total_steps}: add --set total_steps=N with N > {step}"
         )
-    try:
-        arrays, meta = ckpt.load(os.path.join(checkpoints, f"step_{step}"))
-    except FileNotFoundError:
-        raise ValueError(
-            f"checkpoint step_{step} of {source} was pruned by its running trainer; fork from a "
-            "newer one"
-        ) from None
-    _check_resumable(env, seed, new_config, arrays, meta, step)
-    del arrays
-
     parent = os.path.dirname(os.path.abspath(destination))
     os.makedirs(parent, exist_ok=True)
     tmp = tempfile.mkdtemp(prefix=".fork.", dir=parent)
     try:
+        # Copied first, then checked from the copy: a running source may prune it meanwhile.
         target = os.path.join(tmp, "checkpoints", f"step_{step}")
         try:
             shutil.copytree(os.path.join(checkpoints, f"step_{step}"), target)
         except (FileNotFoundError, shutil.Error):
             raise ValueError(
-                f"checkpoint step_{step} of {source} was pruned while it was copied; fork from "
-                "a newer one"
+                f"checkpoint step_{step} of {source} was pruned by its running trainer; fork "
+                "from a newer one"
             ) from None
+        _check_resumable(env, seed, new_config, *ckpt.load(target), step)
         files.write_text_atomic(os.path.join(tmp, "checkpoints", "LATEST"), f"step_{step}")
-        _write_log(os.path.join(tmp, "log.csv"), source, step)
+        train_lib.write_log(
+            os.path.join(tmp, "log.csv"),
+            train_lib.log_rows_until(os.path.join(source, "log.csv"), step),
+        )
         files.write_json_atomic(
             os.path.join(tmp, "config.json"),
             dict(
@@ -110,20 +104,6 @@ def _check_resumable(env, seed, config, arrays, meta, step):
             f"the fork's settings do not fit checkpoint step_{step} ({e}); settings that size "
             "its arrays (network and replay sizes, num_envs, use_dep) cannot change in a fork"
         ) from None
-
-
-def _write_log(path, source, step):
-    rows = [
-        r
-        for r in train_lib.read_log(os.path.join(source, "log.csv"))
-        if int(float(r["step"])) <= step
-    ]
-    with open(path, "x", newline="") as f:
-        writer = csv.DictWriter(f, train_lib.LOG_COLUMNS)
-        writer.writeheader()
-        writer.writerows({k: r.get(k, "") for k in train_lib.LOG_COLUMNS} for r in rows)
-        f.flush()
-        os.fsync(f.fileno())
 
 
 FLAGS = flags.FLAGS

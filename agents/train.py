@@ -218,21 +218,30 @@ def read_log(path):
     return rows
 
 
+def log_rows_until(path, step):
+    """The rows of the log.csv at `path` up to and including `step` (see `read_log`)."""
+    return [r for r in read_log(path) if int(float(r["step"])) <= step]
+
+
+def write_log(path, rows):
+    """Writes `rows` (dicts) as a log.csv with `LOG_COLUMNS` atomically."""
+    tmp = files.temp_path(path)
+    with open(tmp, "x", newline="") as f:
+        writer = csv.DictWriter(f, LOG_COLUMNS)
+        writer.writeheader()
+        writer.writerows({k: r.get(k, "") for k in LOG_COLUMNS} for r in rows)
+        f.flush()
+        os.fsync(f.fileno())
+    files.replace_durably(tmp, path)
+
+
 class _CsvLog:
     """log.csv with one row per evaluation; rows past a restored checkpoint are dropped."""
 
     def __init__(self, path, resume_step):
         self.path = path
-        rows = [r for r in read_log(path) if int(float(r["step"])) <= resume_step]
-        tmp = files.temp_path(path)
-        with open(tmp, "x", newline="") as f:
-            writer = csv.DictWriter(f, LOG_COLUMNS)
-            writer.writeheader()
-            writer.writerows({k: r.get(k, "") for k in LOG_COLUMNS} for r in rows)
-            f.flush()
-            os.fsync(f.fileno())
-        files.replace_durably(tmp, path)
-        self.rows = rows
+        self.rows = log_rows_until(path, resume_step)
+        write_log(path, self.rows)
 
     def write(self, row):
         row = {k: row.get(k, "") for k in LOG_COLUMNS}

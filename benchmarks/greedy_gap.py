@@ -25,20 +25,14 @@ AT_REST = 1e-3  # m/s
 def run_episodes(cell, policy, episodes, seed, deterministic, target_distribution):
     """-> list of (success, final distance to the goal (m), final hand speed (m/s))."""
     rng = np.random.default_rng(seed)
+    env = arm_suite.load(cell, observation_mode="flat", target_distribution=target_distribution)
     results = []
     for i in range(episodes):
-        env = arm_suite.load(
-            cell,
-            seed=seed + i,
-            observation_mode="flat",
-            target_distribution=target_distribution,
-        )
+        env.random_state.seed(seed + i)  # targets and noise as arm_suite.load(seed=seed + i)
         time_step = env.reset()
-        steps = 0
         while not time_step.last():
             obs = arm_suite.policy_observation(time_step.observation)[None]
             time_step = env.step(policy(obs, deterministic=deterministic, rng=rng)[0])
-            steps += 1
         obs = time_step.observation
         hand = arm_suite.signal(obs, "hand_position")
         distance = float(np.linalg.norm(hand - arm_suite.signal(obs, "goal_position")))
