@@ -13,6 +13,7 @@ MAX_NUM_ENVS = 1000
 MAX_STEPS = 10**12  # env steps; years of training at any speed this code reaches
 MAX_TIME_LIMIT = 3600.0  # s per episode; the paper's is 3 s
 TARGET_DISTRIBUTIONS = ("box", "joint")  # arm_suite.reach's training-target distributions
+MAX_TARGET_JOINT_MARGIN_DEG = 60.0  # half of arm_suite's 0-120 degree joint ranges
 
 
 @dataclasses.dataclass(frozen=True)
@@ -33,6 +34,8 @@ class TrainConfig:
     # Training-target distribution of the environment ('box' or 'joint', see arm_suite.reach);
     # other environments have no targets and ignore it.
     target_distribution: str = "box"
+    # Training targets keep both joint angles this far (degrees) inside the joint ranges.
+    target_joint_margin_deg: float = 0.0
     # Convergence (recorded by every run): greedy success >= converge_success on random training
     # targets and on the fixed evaluation target, at converge_consecutive evaluations in a row.
     converge_success: float = 0.95
@@ -86,6 +89,16 @@ class TrainConfig:
                 f"TrainConfig.target_distribution must be one of {TARGET_DISTRIBUTIONS}, "
                 f"got {self.target_distribution!r}"
             )
+        if not (
+            _is_number(self.target_joint_margin_deg)
+            and math.isfinite(self.target_joint_margin_deg)
+            and 0 <= self.target_joint_margin_deg < MAX_TARGET_JOINT_MARGIN_DEG
+        ):
+            raise ValueError(
+                "TrainConfig.target_joint_margin_deg must be a number of degrees in "
+                f"[0, {MAX_TARGET_JOINT_MARGIN_DEG}), got {self.target_joint_margin_deg!r}"
+            )
+        object.__setattr__(self, "target_joint_margin_deg", float(self.target_joint_margin_deg))
         rows = self.mpo.replay_size // self.num_envs
         if rows < self.mpo.n_step:
             raise ValueError(

@@ -138,7 +138,10 @@ def _arm_environment(name):
     def overrides(purpose, config):
         if purpose == "fixed_target":
             return dict(evaluation=True)
-        return dict(target_distribution=config.target_distribution)
+        return dict(
+            target_distribution=config.target_distribution,
+            target_joint_margin_deg=config.target_joint_margin_deg,
+        )
 
     def goal_space(env):
         from agents.hindsight import GoalSpace

@@ -6,6 +6,7 @@ import os
 import zipfile
 
 import numpy as np
+import scipy.stats
 
 from agents import files
 from agents.environments import ActionMap
@@ -81,6 +82,14 @@ class LoadedPolicy:
             self._params, self._obs_mean, self._obs_std, obs, *self._std_range
         )
 
+    def expected(self, obs):
+        """The mean of the executed action: E[clip(map(a))] for a ~ N(mean, std), (N, A) env
+        actions. Not the greedy action: where the Gaussian reaches past a bound, clipping moves
+        the executed mean inwards (a muscle whose greedy command is 0 is driven at ~0.1 on
+        average by samples of std 0.5), so the two hold the arm at different fixed points."""
+        mean, std = self.mean_std(obs)
+        return expected_clipped(self.action_map, mean, std)
+
     def __call__(self, obs, deterministic=True, rng=None):
         mean, std = self.mean_std(obs)
         if deterministic:
@@ -88,6 +97,21 @@ class LoadedPolicy:
         if rng is None:
             raise ValueError("sampling (deterministic=False) needs rng, a np.random.Generator")
         return self.action_map(acting.sample(mean, std, rng))
+
+
+def expected_clipped(action_map, mean, std):
+    """E[action_map(a)] for a ~ N(mean, std) per component (agent space, each (N, A)): the
+    affine map sends a to y ~ N(m, s), then clip to [lo, hi] gives
+    E = lo + (m - lo) (Phi(b) - Phi(a)) + s (phi(a) - phi(b)) + (hi - lo) (1 - Phi(b)),
+    a = (lo - m) / s, b = (hi - m) / s."""
+    lo, hi = action_map.minimum.astype(np.float64), action_map.maximum.astype(np.float64)
+    m = (np.asarray(mean, np.float64) + 1.0) * 0.5 * (hi - lo) + lo
+    s = np.asarray(std, np.float64) * 0.5 * (hi - lo)
+    a, b = (lo - m) / s, (hi - m) / s
+    inside = scipy.stats.norm.cdf(b) - scipy.stats.norm.cdf(a)
+    density = scipy.stats.norm.pdf(a) - scipy.stats.norm.pdf(b)
+    value = lo + (m - lo) * inside + s * density + (hi - lo) * scipy.stats.norm.sf(b)
+    return value.astype(np.float32)
 
 
 def load_policy(workdir):

@@ -62,6 +62,7 @@ _TASK_OVERRIDES = (
     "target_radius",
     "min_target_distance",
     "target_distribution",
+    "target_joint_margin_deg",
     "noise_signal_dependent_std",
     "noise_constant_std",
     "reward_weights",

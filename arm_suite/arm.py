@@ -350,9 +350,10 @@ def inverse_kinematics(x, y):
     return shoulder, elbow
 
 
-def within_joint_limits(shoulder, elbow):
-    """True where both angles (rad) lie in the joint range."""
-    lo, hi = JOINT_RANGE
+def within_joint_limits(shoulder, elbow, margin=0.0):
+    """True where both angles (rad) lie in the joint range, at least `margin` (rad) inside
+    both of its ends."""
+    lo, hi = JOINT_RANGE[0] + margin, JOINT_RANGE[1] - margin
     s, e = np.asarray(shoulder), np.asarray(elbow)
     with np.errstate(invalid="ignore"):
         return (s >= lo) & (s <= hi) & (e >= lo) & (e <= hi)

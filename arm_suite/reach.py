@@ -154,6 +154,7 @@ class ReachTask(composer.Task):
         target_radius=TARGET_RADIUS,
         min_target_distance=MIN_TARGET_DISTANCE,
         target_distribution="box",
+        target_joint_margin_deg=0.0,
         noise_signal_dependent_std=noise_lib.SIGNAL_DEPENDENT_STD,
         noise_constant_std=noise_lib.CONSTANT_STD,
         reward_weights=(rewards.C1, rewards.C2, rewards.C3, rewards.C4, rewards.C5),
@@ -169,6 +170,10 @@ class ReachTask(composer.Task):
         target_distribution: training targets 'box' (uniform in `target_box`) or 'joint'
           (uniform in joint angles over the joint ranges); both keep `target_radius` (m from
           the shoulder) and `min_target_distance` (m from the start hand).
+        target_joint_margin_deg: training targets keep both joint angles at least this far
+          (degrees) inside both ends of the joint range (0-120 degrees): at the flexed end of
+          the range a hand held still is pressed against the stop or needs the policy's noise
+          (BUILD_NOTES.md, session 7).
         observation_mode: 'dict' enables one observable per signal (`OBSERVABLES`); 'flat'
           enables a single 'signals' vector (`SIGNAL_SIZES` order; `unflatten_signals` splits
           it), which is what training uses: composer's per-observable bookkeeping costs more
@@ -197,6 +202,12 @@ class ReachTask(composer.Task):
         ):
             if not np.isfinite(value) or value <= 0:
                 raise ValueError(f"{name} must be a positive number, got {value!r}")
+        half_range = (arm_lib.JOINT_RANGE_DEG[1] - arm_lib.JOINT_RANGE_DEG[0]) / 2
+        if not (np.isfinite(target_joint_margin_deg) and 0 <= target_joint_margin_deg < half_range):
+            raise ValueError(
+                f"target_joint_margin_deg must be in [0, {half_range:g}) degrees (half the "
+                f"joint range {arm_lib.JOINT_RANGE_DEG}), got {target_joint_margin_deg!r}"
+            )
         if len(reward_weights) != 5 or min(reward_weights) < 0:
             raise ValueError(
                 f"reward_weights must be 5 non-negative numbers (c1..c5), got {reward_weights!r}"
@@ -215,8 +226,11 @@ class ReachTask(composer.Task):
         self._target_radius = target_radius
         self._min_target_distance = min_target_distance
         self.target_distribution = target_distribution
+        self._target_joint_margin = float(np.deg2rad(target_joint_margin_deg))
         joint_lo, joint_hi = np.deg2rad(arm_lib.JOINT_RANGE_DEG)
-        self._target_joint = distributions.Uniform(joint_lo, joint_hi)
+        self._target_joint = distributions.Uniform(
+            joint_lo + self._target_joint_margin, joint_hi - self._target_joint_margin
+        )
 
         self._arm = arm_lib.Arm() if arm is None else arm
         self._arena = default_arena() if arena is None else arena
@@ -289,7 +303,9 @@ class ReachTask(composer.Task):
             if (
                 self._target_radius[0] <= radius <= self._target_radius[1]
                 and far
-                and arm_lib.within_joint_limits(*arm_lib.inverse_kinematics(x, y))
+                and arm_lib.within_joint_limits(
+                    *arm_lib.inverse_kinematics(x, y), margin=self._target_joint_margin
+                )
             ):
                 return np.array([x, y, 0.0])
         raise ValueError("no reachable target in target_box/target_radius; widen the region")

@@ -6,7 +6,9 @@ The convergence criterion and the paper's evaluation act with the policy mean; t
 with samples. Where the sampled policy succeeds and the greedy one does not, this prints how
 the greedy failures end: their distance to the goal at the time limit (m, beside the cell's
 tolerance) and how many end at rest (hand speed < 1 mm/s), i.e. parked at a fixed point
-outside the tolerance rather than still moving. Both modes see the same targets (episode i
+outside the tolerance rather than still moving. `expected` acts with the mean of the executed
+(clipped) sampled action, which differs from the greedy one where the Gaussian reaches past a
+bound of the action box. All modes see the same targets (episode i
 has environment seed `--seed` + i).
 """
 
@@ -22,17 +24,30 @@ import arm_suite
 AT_REST = 1e-3  # m/s
 
 
-def run_episodes(cell, policy, episodes, seed, deterministic, target_distribution):
-    """-> list of (success, final distance to the goal (m), final hand speed (m/s))."""
-    rng = np.random.default_rng(seed)
-    env = arm_suite.load(cell, observation_mode="flat", target_distribution=target_distribution)
+def actor(policy, mode, seed):
+    """obs (1, obs_dim) -> env action (1, A) for `mode` in MODES."""
+    if mode == "greedy":
+        return lambda obs: policy(obs, deterministic=True)
+    if mode == "sampled":
+        rng = np.random.default_rng(seed)
+        return lambda obs: policy(obs, deterministic=False, rng=rng)
+    return policy.expected
+
+
+MODES = ("greedy", "sampled", "expected")
+
+
+def run_episodes(cell, act, episodes, seed, targets):
+    """-> list of (success, final distance to the goal (m), final hand speed (m/s)).
+    `targets`: arm_suite.load's target_distribution and target_joint_margin_deg."""
+    env = arm_suite.load(cell, observation_mode="flat", **targets)
     results = []
     for i in range(episodes):
         env.random_state.seed(seed + i)  # targets and noise as arm_suite.load(seed=seed + i)
         time_step = env.reset()
         while not time_step.last():
             obs = arm_suite.policy_observation(time_step.observation)[None]
-            time_step = env.step(policy(obs, deterministic=deterministic, rng=rng)[0])
+            time_step = env.step(act(obs)[0])
         obs = time_step.observation
         hand = arm_suite.signal(obs, "hand_position")
         distance = float(np.linalg.norm(hand - arm_suite.signal(obs, "goal_position")))
@@ -48,22 +63,44 @@ def main():
     parser.add_argument("--workdir", required=True, help="a training run's workdir")
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--seed", type=int, default=1000)
+    parser.add_argument(
+        "--modes",
+        default="greedy,sampled",
+        help="comma-separated, of: greedy (the policy mean, as evaluation acts), sampled (as "
+        "training acts), expected (the mean of the executed, clipped sampled action)",
+    )
+    parser.add_argument(
+        "--target_joint_margin_deg",
+        type=float,
+        default=None,
+        help="targets this far inside the joint ranges (default: the run's own setting)",
+    )
     args = parser.parse_args()
     if args.episodes < 1:
         parser.error(f"--episodes must be >= 1, got {args.episodes}")
+    modes = args.modes.split(",")
+    for mode in modes:
+        if mode not in MODES:
+            parser.error(f"--modes: unknown mode {mode!r}; valid: {', '.join(MODES)}")
     policy = agents.load_policy(args.workdir)
     with open(os.path.join(args.workdir, "config.json")) as f:
-        distribution = json.load(f)["config"]["target_distribution"]
-    print(f"{policy.env_name} at step {policy.steps}, {distribution} targets")
-    for deterministic in (True, False):
+        config = json.load(f)["config"]
+    targets = dict(
+        target_distribution=config["target_distribution"],
+        target_joint_margin_deg=config.get("target_joint_margin_deg", 0.0),
+    )
+    if args.target_joint_margin_deg is not None:
+        targets["target_joint_margin_deg"] = args.target_joint_margin_deg
+    print(
+        f"{policy.env_name} at step {policy.steps}, {targets['target_distribution']} targets, "
+        f"joint margin {targets['target_joint_margin_deg']:g} deg"
+    )
+    for mode in modes:
         results, tolerance = run_episodes(
-            policy.env_name, policy, args.episodes, args.seed, deterministic, distribution
+            policy.env_name, actor(policy, mode, args.seed), args.episodes, args.seed, targets
         )
         failed = [(d, v) for ok, d, v in results if not ok]
-        line = (
-            f"{'greedy ' if deterministic else 'sampled'}: success "
-            f"{1 - len(failed) / len(results):.2f} of {len(results)}"
-        )
+        line = f"{mode:8s}: success {1 - len(failed) / len(results):.2f} of {len(results)}"
         if failed:
             distances = np.array([d for d, _ in failed])
             at_rest = sum(v < AT_REST for _, v in failed)

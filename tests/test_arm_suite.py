@@ -103,6 +103,41 @@ def test_training_targets_are_reachable_and_vary():
     assert targets[:, 0].std() > 0.1 and targets[:, 1].std() > 0.05
 
 
+@pytest.mark.parametrize("distribution", ["box", "joint"])
+def test_a_joint_margin_keeps_training_targets_inside_the_joint_ranges(distribution):
+    margin = 10.0
+    task = reach.ReachTask(
+        index_of_difficulty=5, target_distribution=distribution, target_joint_margin_deg=margin
+    )
+    rs = np.random.RandomState(0)
+    targets = np.array([task.sample_target(rs) for _ in range(300)])
+    angles = np.rad2deg(arm_lib.inverse_kinematics(targets[:, 0], targets[:, 1]))
+    lo, hi = arm_lib.JOINT_RANGE_DEG
+    assert angles.min() >= lo + margin - 1e-6 and angles.max() <= hi - margin + 1e-6
+    # Without the margin both distributions do reach into the 10-degree bands it removes.
+    plain = reach.ReachTask(index_of_difficulty=5, target_distribution=distribution)
+    rs = np.random.RandomState(0)
+    targets = np.array([plain.sample_target(rs) for _ in range(300)])
+    angles = np.rad2deg(arm_lib.inverse_kinematics(targets[:, 0], targets[:, 1]))
+    assert angles.max() > hi - margin
+
+
+def test_a_zero_joint_margin_draws_the_same_targets_as_before():
+    rs_a, rs_b = np.random.RandomState(4), np.random.RandomState(4)
+    a = reach.ReachTask(index_of_difficulty=3, target_distribution="joint")
+    b = reach.ReachTask(
+        index_of_difficulty=3, target_distribution="joint", target_joint_margin_deg=0.0
+    )
+    for _ in range(50):
+        np.testing.assert_array_equal(a.sample_target(rs_a), b.sample_target(rs_b))
+
+
+@pytest.mark.parametrize("margin", [-1.0, 60.0, float("nan")])
+def test_a_bad_joint_margin_says_what_is_valid(margin):
+    with pytest.raises(ValueError, match=r"target_joint_margin_deg must be in \[0, 60\) degrees"):
+        reach.ReachTask(index_of_difficulty=2, target_joint_margin_deg=margin)
+
+
 @pytest.mark.parametrize("index, tol", [(2, 0.105), (3, 0.045), (4, 0.021), (5, 0.010161)])
 def test_tolerance_from_index_of_difficulty(index, tol):
     assert reach.tolerance_for_index(index) == pytest.approx(tol, abs=1e-4)

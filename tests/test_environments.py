@@ -273,3 +273,29 @@ def test_dm_control_cartpole_trains_at_the_tiny_preset(tmp_path):
     assert actions.shape == (4, 1)
     # cartpole's box is [-1, 1]: the map onto it is the identity inside it.
     np.testing.assert_allclose(actions, np.clip(policy.mean_std(obs)[0], -1, 1), atol=1e-7)
+
+
+def test_the_target_joint_margin_reaches_training_and_evaluation_envs():
+    from agents.config import apply_overrides
+    from agents.loop import Trainer
+    from agents.presets import get_preset
+    from arm_suite import arm as arm_lib, reach
+
+    config = apply_overrides(
+        get_preset("tiny"), ["target_distribution=joint", "target_joint_margin_deg=15"]
+    )
+    trainer = Trainer("baseline_pos_id2", 0, config)
+    trainer._make_evaluation_envs("eval", 2)
+    goals = []
+    for env in trainer.envs + trainer._evaluation_envs["eval"]:
+        for _ in range(20):
+            env.reset()
+            goals.append(env.task.goal)
+    goals = np.array(goals)
+    angles = np.rad2deg(arm_lib.inverse_kinematics(goals[:, 0], goals[:, 1]))
+    assert angles.min() >= 15 - 1e-6 and angles.max() <= 105 + 1e-6
+    # The paper's fixed evaluation target is not a training target: the margin leaves it alone.
+    trainer._make_evaluation_envs("fixed_target", 1)
+    env = trainer._evaluation_envs["fixed_target"][0]
+    env.reset()
+    np.testing.assert_allclose(env.task.goal, reach.EVALUATION_TARGET)

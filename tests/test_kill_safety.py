@@ -298,6 +298,10 @@ def test_sigterm_stops_training_after_a_checkpoint_of_the_current_step(tmp_path)
         (dict(overrides=["mpo.n_step=100000000"]), r"n_step must be a positive integer <="),
         (dict(overrides=["dep.kappa=nan"]), "kappa must be a finite number > 0"),
         (dict(overrides=["converge_success=nan"]), r"converge_success must be in \(0, 1\]"),
+        (
+            dict(overrides=["target_joint_margin_deg=60"]),
+            r"target_joint_margin_deg must be a number of degrees in \[0, 60",
+        ),
     ],
 )
 def test_bad_settings_fail_before_anything_is_written(tmp_path, kwargs, message):
