@@ -8,7 +8,8 @@ the greedy failures end: their distance to the goal at the time limit (m, beside
 tolerance) and how many end at rest (hand speed < 1 mm/s), i.e. parked at a fixed point
 outside the tolerance rather than still moving. `expected` acts with the mean of the executed
 (clipped) sampled action, which differs from the greedy one where the Gaussian reaches past a
-bound of the action box. All modes see the same targets (episode i
+bound of the action box. Success is also printed per band of the goal's joint margin (how far
+inside the 0-120 degree joint ranges its joint angles lie). All modes see the same targets (episode i
 has environment seed `--seed` + i).
 """
 
@@ -20,8 +21,10 @@ import numpy as np
 
 import agents
 import arm_suite
+from arm_suite import arm as arm_lib
 
 AT_REST = 1e-3  # m/s
+MARGIN_BANDS = (0, 5, 10, 20, 60)  # degrees: success is printed per band of the goal's margin
 
 
 def actor(policy, mode, seed):
@@ -37,14 +40,24 @@ def actor(policy, mode, seed):
 MODES = ("greedy", "sampled", "expected")
 
 
+def joint_margin_deg(goal):
+    """Degrees between the goal's joint angles (inverse kinematics) and the nearer end of the
+    joint range, the smaller over both joints."""
+    angles = np.rad2deg(arm_lib.inverse_kinematics(goal[0], goal[1]))
+    lo, hi = arm_lib.JOINT_RANGE_DEG
+    return float(np.min(np.minimum(angles - lo, hi - angles)))
+
+
 def run_episodes(cell, act, episodes, seed, targets):
-    """-> list of (success, final distance to the goal (m), final hand speed (m/s)).
+    """-> list of (success, final distance to the goal (m), final hand speed (m/s), the goal's
+    joint margin (degrees: how far its nearer joint angle lies inside the joint range)).
     `targets`: arm_suite.load's target_distribution and target_joint_margin_deg."""
     env = arm_suite.load(cell, observation_mode="flat", **targets)
     results = []
     for i in range(episodes):
         env.random_state.seed(seed + i)  # targets and noise as arm_suite.load(seed=seed + i)
         time_step = env.reset()
+        margin = joint_margin_deg(arm_suite.signal(time_step.observation, "goal_position"))
         while not time_step.last():
             obs = arm_suite.policy_observation(time_step.observation)[None]
             time_step = env.step(act(obs)[0])
@@ -54,7 +67,7 @@ def run_episodes(cell, act, episodes, seed, targets):
         speed = float(np.linalg.norm(arm_suite.signal(obs, "hand_velocity")))
         # An episode ends before its time limit only at success (the task's termination).
         success = time_step.discount == 0.0
-        results.append((success, distance, speed))
+        results.append((success, distance, speed, margin))
     return results, env.task.position_tolerance
 
 
@@ -99,7 +112,7 @@ def main():
         results, tolerance = run_episodes(
             policy.env_name, actor(policy, mode, args.seed), args.episodes, args.seed, targets
         )
-        failed = [(d, v) for ok, d, v in results if not ok]
+        failed = [(d, v) for ok, d, v, _ in results if not ok]
         line = f"{mode:8s}: success {1 - len(failed) / len(results):.2f} of {len(results)}"
         if failed:
             distances = np.array([d for d, _ in failed])
@@ -110,6 +123,12 @@ def main():
                 f"{tolerance:.3f}), {at_rest} of them at rest"
             )
         print(line)
+        bands = []
+        for lo, hi in zip(MARGIN_BANDS, MARGIN_BANDS[1:]):
+            inside = [ok for ok, _, _, m in results if lo <= m < hi]
+            if inside:
+                bands.append(f"{lo}-{hi} deg: {np.mean(inside):.2f} of {len(inside)}")
+        print("          by the goal's joint margin: " + ", ".join(bands))
 
 
 if __name__ == "__main__":
