@@ -5,6 +5,7 @@ import math
 import typing
 
 from agents.dep import DEPConfig
+from agents.mpo.acting import GREEDY_ACTIONS
 from agents.mpo.config import MPOConfig, _is_int, _is_number
 
 # Environment seeds are seed * 10007 + index (agents.loop.env_seed): more envs would collide
@@ -36,6 +37,10 @@ class TrainConfig:
     target_distribution: str = "box"
     # Training targets keep both joint angles this far (degrees) inside the joint ranges.
     target_joint_margin_deg: float = 0.0
+    # The deterministic action of evaluations (the convergence criterion's and, through
+    # load_policy, analysis'): 'mean' (Tonic's test action, the Gaussian mean) or
+    # 'executed_mean' (the mean of the clipped executed action; agents.mpo.acting).
+    greedy_action: str = "mean"
     # Convergence (recorded by every run): greedy success >= converge_success on random training
     # targets and on the fixed evaluation target, at converge_consecutive evaluations in a row.
     converge_success: float = 0.95
@@ -88,6 +93,11 @@ class TrainConfig:
             raise ValueError(
                 f"TrainConfig.target_distribution must be one of {TARGET_DISTRIBUTIONS}, "
                 f"got {self.target_distribution!r}"
+            )
+        if self.greedy_action not in GREEDY_ACTIONS:
+            raise ValueError(
+                f"TrainConfig.greedy_action must be one of {GREEDY_ACTIONS}, "
+                f"got {self.greedy_action!r}"
             )
         if not (
             _is_number(self.target_joint_margin_deg)

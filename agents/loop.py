@@ -163,7 +163,9 @@ class Trainer:
             self.config.mpo.std_min,
             self.config.mpo.std_max,
         )
-        return mean if deterministic else acting.sample(mean, std, self.rng)
+        if deterministic:
+            return acting.greedy(mean, std, self.config.greedy_action)
+        return acting.sample(mean, std, self.rng)
 
     def _act(self, obs, lengths):
         w = len(self.envs)

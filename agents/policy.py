@@ -6,7 +6,6 @@ import os
 import zipfile
 
 import numpy as np
-import scipy.stats
 
 from agents import files
 from agents.environments import ActionMap
@@ -49,10 +48,11 @@ class LoadedPolicy:
     environment actions in the action spec's [minimum, maximum] (arm_suite: muscle commands in
     [0, 1]). `obs` is the environment's policy observation
     (`agents.environments.get(env_name).interface(env).observation`; for arm_suite also
-    `arm_suite.policy_observation`). `deterministic` acts with the Gaussian mean; otherwise
-    samples with `rng` (a np.random.Generator)."""
+    `arm_suite.policy_observation`). `deterministic` acts with the run's `greedy_action` (the
+    Gaussian mean, or the mean of the executed clipped action: `agents.mpo.acting.greedy`);
+    otherwise samples with `rng` (a np.random.Generator)."""
 
-    def __init__(self, arrays, env_name, seed, steps):
+    def __init__(self, arrays, env_name, seed, steps, greedy_action="mean"):
         hidden, i = [], 0
         while f"hidden_{i}_w" in arrays:
             hidden.append((arrays[f"hidden_{i}_w"], arrays[f"hidden_{i}_b"]))
@@ -65,6 +65,11 @@ class LoadedPolicy:
         self._obs_mean, self._obs_std = arrays["obs_mean"], arrays["obs_std"]
         self._std_range = (float(arrays["std_min"]), float(arrays["std_max"]))
         self.env_name, self.seed, self.steps = env_name, seed, steps
+        if greedy_action not in acting.GREEDY_ACTIONS:
+            raise ValueError(
+                f"unknown greedy_action {greedy_action!r}; valid: {acting.GREEDY_ACTIONS}"
+            )
+        self.greedy_action = greedy_action
         self.obs_dim = int(self._obs_mean.shape[0])
         self.action_dim = int(self._params["mean"][1].shape[0])
         # Policies saved before the bounds were recorded all come from arm_suite's [0, 1] box.
@@ -82,40 +87,21 @@ class LoadedPolicy:
             self._params, self._obs_mean, self._obs_std, obs, *self._std_range
         )
 
-    def expected(self, obs):
-        """The mean of the executed action: E[clip(map(a))] for a ~ N(mean, std), (N, A) env
-        actions. Not the greedy action: where the Gaussian reaches past a bound, clipping moves
-        the executed mean inwards (a muscle whose greedy command is 0 is driven at ~0.1 on
-        average by samples of std 0.5), so the two hold the arm at different fixed points."""
-        mean, std = self.mean_std(obs)
-        return expected_clipped(self.action_map, mean, std)
-
     def __call__(self, obs, deterministic=True, rng=None):
         mean, std = self.mean_std(obs)
         if deterministic:
-            return self.action_map(mean)
+            return self.action_map(acting.greedy(mean, std, self.greedy_action))
         if rng is None:
             raise ValueError("sampling (deterministic=False) needs rng, a np.random.Generator")
         return self.action_map(acting.sample(mean, std, rng))
 
 
-def expected_clipped(action_map, mean, std):
-    """E[action_map(a)] for a ~ N(mean, std) per component (agent space, each (N, A)): the
-    affine map sends a to y ~ N(m, s), then clip to [lo, hi] gives
-    E = lo + (m - lo) (Phi(b) - Phi(a)) + s (phi(a) - phi(b)) + (hi - lo) (1 - Phi(b)),
-    a = (lo - m) / s, b = (hi - m) / s."""
-    lo, hi = action_map.minimum.astype(np.float64), action_map.maximum.astype(np.float64)
-    m = (np.asarray(mean, np.float64) + 1.0) * 0.5 * (hi - lo) + lo
-    s = np.asarray(std, np.float64) * 0.5 * (hi - lo)
-    a, b = (lo - m) / s, (hi - m) / s
-    inside = scipy.stats.norm.cdf(b) - scipy.stats.norm.cdf(a)
-    density = scipy.stats.norm.pdf(a) - scipy.stats.norm.pdf(b)
-    value = lo + (m - lo) * inside + s * density + (hi - lo) * scipy.stats.norm.sf(b)
-    return value.astype(np.float32)
-
-
-def load_policy(workdir):
-    """The latest saved policy of the run in `workdir` (see `agents.train`)."""
+def load_policy(workdir, greedy_action=None):
+    """The latest saved policy of the run in `workdir` (see `agents.train`). Its deterministic
+    action is the run's `greedy_action` (runs that predate the setting: 'mean'), or
+    `greedy_action` if given."""
+    if greedy_action is not None and greedy_action not in acting.GREEDY_ACTIONS:
+        raise ValueError(f"unknown greedy_action {greedy_action!r}; valid: {acting.GREEDY_ACTIONS}")
     path = os.path.join(workdir, POLICY_FILE)
     config_path = os.path.join(workdir, "config.json")
     if not os.path.exists(path) or not os.path.exists(config_path):
@@ -127,12 +113,15 @@ def load_policy(workdir):
         with open(config_path) as f:
             run = json.load(f)
         env_name, seed = run["env"], run["seed"]
+        saved_greedy = run.get("config", {}).get("greedy_action", "mean")
     except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError) as e:
         raise UnreadableRunFile(f"{config_path} is unreadable ({type(e).__name__}: {e})") from None
     try:
         with np.load(path, allow_pickle=False) as data:
             arrays = {k: data[k] for k in data.files}
-        policy = LoadedPolicy(arrays, env_name, seed, int(arrays["steps"]))
+        policy = LoadedPolicy(
+            arrays, env_name, seed, int(arrays["steps"]), greedy_action or saved_greedy
+        )
     except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as e:
         raise UnreadableRunFile(
             f"{path} is truncated or corrupted ({type(e).__name__}: {e}); agents.train "

@@ -22,6 +22,11 @@ PRESETS = {
     # each batch relabelled with goals the episode achieved with the hand still enough
     # (agents.hindsight; not the paper's learner): without it no pos_vel_acc or ID 4 cell
     # converged in 4e6 steps, with it they did in about 1e6 steps after the warm-up.
+    # Since session 7: targets 10 degrees inside the joint ranges, and evaluations (the
+    # convergence criterion, analysis) act with the mean of the executed, clipped action. At
+    # a 1-cm tolerance the Gaussian mean parks the hand 1-2 cm off (it drops the ~0.1
+    # activation that clipped samples give a muscle at command 0), worst at the flexed end of
+    # the joint ranges; the executed mean does not (BUILD_NOTES.md, session 7).
     "study": TrainConfig(
         mpo=MPOConfig(
             hidden_sizes=(128, 128),
@@ -36,6 +41,8 @@ PRESETS = {
         eval_episodes=20,
         checkpoint_every=100_000,
         target_distribution="joint",
+        target_joint_margin_deg=10.0,
+        greedy_action="executed_mean",
         stop_after_converged=300_000,
     ),
     # Seconds, for tests: tiny networks, tiny budget.

@@ -1,14 +1,15 @@
 r"""Evaluate one trained agent the paper's way and write its metrics, figures and video.
 
   python -m analysis.evaluate --workdir runs/h3 [--rollouts 1000] [--sample] [--seed 0] \
-      [--novideo]
+      [--novideo] [--greedy_action mean|executed_mean]
   arm-evaluate --workdir runs/h3
 
 Pipeline of `evaluate_workdir` (choices, see BUILD_NOTES.md):
   1. `analysis.rollouts.collect_rollouts`: N rollouts (default 1000) of the workdir's policy in
      its own environment (`policy.env_name`) with the paper's fixed evaluation target and the
-     default 3 s time limit; the policy mean by default (`deterministic`; on a noise-free model
-     the rollouts are then all identical).
+     default 3 s time limit; the run's deterministic action by default (`deterministic`: its
+     `greedy_action`, the policy mean or the mean of the executed clipped action; on a
+     noise-free model the rollouts are then all identical).
   2. The `analysis.preprocessing` pipeline (`mean_normalised_rollouts`, step by step): every
      rollout (successful or not) is time-normalised over its whole length (reset to
      termination) onto `num_points` points; rollouts whose speed integral (path length, m)
@@ -46,6 +47,7 @@ import numpy as np  # noqa: E402
 
 import arm_suite  # noqa: E402
 from agents.files import to_json_types, write_json_atomic  # noqa: E402
+from agents.mpo.acting import GREEDY_ACTIONS  # noqa: E402
 from analysis import figures, metrics, preprocessing, table  # noqa: E402
 from analysis import rollouts as rollouts_lib  # noqa: E402
 
@@ -362,6 +364,7 @@ def evaluate_workdir(
     deterministic: bool = True,
     seed: int = 0,
     outlier_factor: float = 1.5,
+    greedy_action=None,
     num_points: int = 100,
     video: bool = True,
     progress: bool = True,
@@ -371,7 +374,10 @@ def evaluate_workdir(
     Args:
       workdir: a training run directory (policy.npz and config.json, see `agents.train`).
       num_rollouts: evaluation rollouts (the paper: 1000).
-      deterministic: act with the policy mean; False samples (rng seeded with `seed`).
+      deterministic: act with the run's deterministic action (its `greedy_action`: the policy
+        mean, or the mean of the executed clipped action); False samples (rng seeded with
+        `seed`).
+      greedy_action: 'mean' or 'executed_mean' instead of the run's own.
       seed: seeds the rollouts' execution noise (and sampling).
       outlier_factor: Tukey fence width in IQRs for the speed-integral outlier filter.
       num_points: points of normalised time.
@@ -391,7 +397,7 @@ def evaluate_workdir(
     """
     import agents  # deferred: the policy loader pulls in the agent package
 
-    policy = agents.load_policy(workdir)
+    policy = agents.load_policy(workdir, greedy_action=greedy_action)
     env_name = policy.env_name
     cell = arm_suite.parse_name(env_name)
     out_dir = os.path.join(os.fspath(workdir), EVALUATION_DIR)
@@ -450,6 +456,7 @@ def evaluate_workdir(
             num_rollouts=int(num_rollouts),
             seed=int(seed),
             deterministic=bool(deterministic),
+            greedy_action=policy.greedy_action if deterministic else None,
             outlier_method="tukey",
             outlier_factor=float(outlier_factor),
             num_points=int(num_points),
@@ -479,7 +486,13 @@ def _define_flags():
     definitions = (
         (flags.DEFINE_string, "workdir", None, "training run directory with policy.npz"),
         (flags.DEFINE_integer, "rollouts", 1000, "evaluation rollouts"),
-        (flags.DEFINE_bool, "sample", False, "sample actions instead of the policy mean"),
+        (flags.DEFINE_bool, "sample", False, "sample actions instead of the deterministic one"),
+        (
+            flags.DEFINE_enum,
+            "greedy_action",
+            None,
+            "the deterministic action, instead of the run's own greedy_action",
+        ),
         (flags.DEFINE_integer, "seed", 0, "seed of the rollouts (execution noise, sampling)"),
         (flags.DEFINE_bool, "video", True, "render rollout.gif (--novideo to skip)"),
         (flags.DEFINE_bool, "progress", True, "show a progress bar"),
@@ -487,7 +500,11 @@ def _define_flags():
         (flags.DEFINE_integer, "points", 100, "points of normalised time"),
     )
     for define, name, default, help_text in definitions:
-        if name not in flags.FLAGS:
+        if name in flags.FLAGS:
+            continue
+        if define is flags.DEFINE_enum:
+            define(name, default, list(GREEDY_ACTIONS), help_text)
+        else:
             define(name, default, help_text)
     return flags.FLAGS
 
@@ -513,6 +530,7 @@ def main(argv=None):
             num_points=FLAGS.points,
             video=FLAGS.video,
             progress=FLAGS.progress,
+            greedy_action=FLAGS.greedy_action,
         )
         out_dir = os.path.join(workdir, EVALUATION_DIR)
         print(

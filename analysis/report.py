@@ -292,6 +292,13 @@ def write_report(study_dir, results, failures, log: Callable[[str], None] = prin
 
     left_out = [r for r in results if not counts(r)]
     presets = sorted({str(r.get("preset")) for r in results if r.get("preset")})
+    # Runs evaluated before the setting existed acted with the Gaussian mean.
+    actions = sorted(
+        {
+            str((r["metrics"].get("evaluation") or {}).get("greedy_action") or "mean")
+            for r in results
+        }
+    )
     md = [
         "# Arm-reaching study report",
         "",
@@ -299,7 +306,14 @@ def write_report(study_dir, results, failures, log: Callable[[str], None] = prin
         f"`{settings.get('overrides')}`, {settings.get('rollouts')} evaluation rollouts per "
         f"agent. {len(results)} finished job(s) over {len(cells)} cell(s), {len(failures)} "
         f"failed in the latest run. Written {time.strftime('%Y-%m-%d %H:%M:%S')}."
-        + (f" Agents trained with preset(s) {', '.join(presets)}." if presets else ""),
+        + (f" Agents trained with preset(s) {', '.join(presets)}." if presets else "")
+        + (
+            f" Evaluation rollouts act with the deterministic action(s) {', '.join(actions)}"
+            " (mean: the Gaussian mean; executed_mean: the mean of the executed, clipped"
+            " action)."
+            if results
+            else ""
+        ),
         "",
     ]
     if left_out:

@@ -1,16 +1,16 @@
-"""Greedy against sampled actions of a trained policy on random training targets.
+"""Deterministic against sampled actions of a trained policy on random training targets.
 
   python benchmarks/greedy_gap.py --workdir runs/optimality_principles_pos_vel_acc_id5 --episodes 100
 
-The convergence criterion and the paper's evaluation act with the policy mean; training acts
-with samples. Where the sampled policy succeeds and the greedy one does not, this prints how
-the greedy failures end: their distance to the goal at the time limit (m, beside the cell's
-tolerance) and how many end at rest (hand speed < 1 mm/s), i.e. parked at a fixed point
-outside the tolerance rather than still moving. `expected` acts with the mean of the executed
-(clipped) sampled action, which differs from the greedy one where the Gaussian reaches past a
-bound of the action box. Success is also printed per band of the goal's joint margin (how far
-inside the 0-120 degree joint ranges its joint angles lie). All modes see the same targets (episode i
-has environment seed `--seed` + i).
+Training acts with samples; the convergence criterion and the evaluation act with the run's
+deterministic action (`greedy_action`): `mean`, the Gaussian mean (Tonic's test action), or
+`executed_mean`, the mean of the executed, clipped sampled action, which differs from the mean
+wherever the Gaussian reaches past a bound of the action box. For each mode this prints the
+success rate, how its failures end (distance to the goal at the time limit, m, beside the
+cell's tolerance; how many at rest, hand speed < 1 mm/s: parked at a fixed point outside the
+tolerance rather than still moving), and the success per band of the goal's joint margin (how
+far inside the 0-120 degree joint ranges its joint angles lie). All modes see the same targets
+(episode i has environment seed `--seed` + i).
 """
 
 import argparse
@@ -27,17 +27,15 @@ AT_REST = 1e-3  # m/s
 MARGIN_BANDS = (0, 5, 10, 20, 60)  # degrees: success is printed per band of the goal's margin
 
 
-def actor(policy, mode, seed):
+def actor(workdir, mode, seed):
     """obs (1, obs_dim) -> env action (1, A) for `mode` in MODES."""
-    if mode == "greedy":
-        return lambda obs: policy(obs, deterministic=True)
     if mode == "sampled":
-        rng = np.random.default_rng(seed)
+        policy, rng = agents.load_policy(workdir), np.random.default_rng(seed)
         return lambda obs: policy(obs, deterministic=False, rng=rng)
-    return policy.expected
+    return agents.load_policy(workdir, greedy_action=mode)
 
 
-MODES = ("greedy", "sampled", "expected")
+MODES = ("mean", "executed_mean", "sampled")
 
 
 def joint_margin_deg(goal):
@@ -78,9 +76,10 @@ def main():
     parser.add_argument("--seed", type=int, default=1000)
     parser.add_argument(
         "--modes",
-        default="greedy,sampled",
-        help="comma-separated, of: greedy (the policy mean, as evaluation acts), sampled (as "
-        "training acts), expected (the mean of the executed, clipped sampled action)",
+        default="mean,executed_mean,sampled",
+        help="comma-separated, of: mean (the Gaussian mean, Tonic's test action), executed_mean "
+        "(the mean of the executed, clipped action: greedy_action=executed_mean), sampled (as "
+        "training acts)",
     )
     parser.add_argument(
         "--target_joint_margin_deg",
@@ -110,10 +109,10 @@ def main():
     )
     for mode in modes:
         results, tolerance = run_episodes(
-            policy.env_name, actor(policy, mode, args.seed), args.episodes, args.seed, targets
+            policy.env_name, actor(args.workdir, mode, args.seed), args.episodes, args.seed, targets
         )
         failed = [(d, v) for ok, d, v, _ in results if not ok]
-        line = f"{mode:8s}: success {1 - len(failed) / len(results):.2f} of {len(results)}"
+        line = f"{mode:13s}: success {1 - len(failed) / len(results):.2f} of {len(results)}"
         if failed:
             distances = np.array([d for d, _ in failed])
             at_rest = sum(v < AT_REST for _, v in failed)
@@ -128,7 +127,7 @@ def main():
             inside = [ok for ok, _, _, m in results if lo <= m < hi]
             if inside:
                 bands.append(f"{lo}-{hi} deg: {np.mean(inside):.2f} of {len(inside)}")
-        print("          by the goal's joint margin: " + ", ".join(bands))
+        print("               by the goal's joint margin: " + ", ".join(bands))
 
 
 if __name__ == "__main__":

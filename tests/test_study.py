@@ -384,6 +384,7 @@ def test_resume_skip_retry_and_failure_report(tmp_path):
     report = (tmp_path / "report.md").read_text()
     assert "InjectedFailure" in report and "did not converge or did not learn" in report
     assert "(a) pos-only" in report and "Compute per cell" in report
+    assert "act with the deterministic action(s) mean (mean: the Gaussian mean" in report
     with open(tmp_path / "results.csv") as f:
         rows = {r["cell"]: r for r in csv.DictReader(f)}
     assert rows[done]["status"] == "ok" and rows[bad]["status"] == "failed"

@@ -8,6 +8,7 @@ update round. Matches `networks.actor_apply` to float32 rounding.
 from typing import Dict, List, Tuple
 
 import numpy as np
+import scipy.special
 
 
 def numpy_actor_params(state_or_params) -> Dict[str, object]:
@@ -52,3 +53,34 @@ def to_env_action(action):
 def sample(mean: np.ndarray, std: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """One Gaussian sample per row, unsquashed (the env map clips to the box). float32."""
     return (mean + std * rng.standard_normal(mean.shape, dtype=np.float32)).astype(np.float32)
+
+
+GREEDY_ACTIONS = ("mean", "executed_mean")
+
+
+def executed_mean(mean: np.ndarray, std: np.ndarray) -> np.ndarray:
+    """E[clip(a, -1, 1)] for a ~ N(mean, std) per component (agent space, each (N, A)), float32.
+
+    The environment clips unsquashed samples to the action box, so where the Gaussian reaches
+    past a bound the average executed action is not the mean: with std 0.5 a component whose
+    mean is -1 (a muscle command of 0) is executed at 0.25 E[max(z, 0)] ~ 0.10 of the command
+    range on average. The affine map onto the env box commutes with the expectation, so this
+    mapped is the mean executed env action. With a = (-1 - m) / s, b = (1 - m) / s:
+    E = -Phi(a) + (1 - Phi(b)) + m (Phi(b) - Phi(a)) + s (phi(a) - phi(b)).
+    """
+    m, s = np.asarray(mean, np.float64), np.asarray(std, np.float64)
+    a, b = (-1.0 - m) / s, (1.0 - m) / s
+    cdf_a, cdf_b = scipy.special.ndtr(a), scipy.special.ndtr(b)
+    pdf = lambda z: np.exp(-0.5 * z * z) / np.sqrt(2.0 * np.pi)
+    value = -cdf_a + (1.0 - cdf_b) + m * (cdf_b - cdf_a) + s * (pdf(a) - pdf(b))
+    return np.clip(value, -1.0, 1.0).astype(np.float32)
+
+
+def greedy(mean: np.ndarray, std: np.ndarray, greedy_action: str) -> np.ndarray:
+    """The deterministic action of the Gaussian policy, agent space: its mean ('mean', Tonic's
+    test action) or the mean of its executed, clipped action ('executed_mean')."""
+    if greedy_action == "mean":
+        return mean
+    if greedy_action == "executed_mean":
+        return executed_mean(mean, std)
+    raise ValueError(f"unknown greedy_action {greedy_action!r}; valid: {GREEDY_ACTIONS}")
