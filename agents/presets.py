@@ -16,7 +16,7 @@ PRESETS = {
     # The study's budget (BUILD_NOTES.md, "Choosing the study preset"): the paper's DEP-only
     # warm-up of 1e6 steps into a 1e6 replay, then 5 updates of 256 every 50 steps (0.1
     # updates/step) with 128-128 networks (2.7x the updates/s of 256-256 on this CPU) and
-    # 3-step returns (faster propagation of the -0.2/step time cost), to 4e6 steps or 3e5
+    # 3-step returns (faster propagation of the -0.2/step time cost), to 5e6 steps or 3e5
     # steps past convergence. Training targets uniform in joint space (the whole reachable
     # workspace): the box leaves DEP no success to learn from in pos_vel_acc cells. Half of
     # each batch relabelled with goals the episode achieved with the hand still enough
@@ -26,7 +26,9 @@ PRESETS = {
     # convergence criterion, analysis) act with the mean of the executed, clipped action. At
     # a 1-cm tolerance the Gaussian mean parks the hand 1-2 cm off (it drops the ~0.1
     # activation that clipped samples give a muscle at command 0), worst at the flexed end of
-    # the joint ranges; the executed mean does not (BUILD_NOTES.md, session 7).
+    # the joint ranges; the executed mean, less often (BUILD_NOTES.md, session 7). With both, an
+    # optimality_principles ID-5 agent converged at 4.4e6 steps: the budget is 5e6 (converged
+    # runs stop 3e5 steps after convergence, so only unconverged ones pay for it).
     "study": TrainConfig(
         mpo=MPOConfig(
             hidden_sizes=(128, 128),
@@ -36,7 +38,7 @@ PRESETS = {
             steps_before_batches=1_000_000,
             replay_size=1_000_000,
         ),
-        total_steps=4_000_000,
+        total_steps=5_000_000,
         eval_every=100_000,
         eval_episodes=20,
         checkpoint_every=100_000,
