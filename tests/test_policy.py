@@ -74,3 +74,28 @@ def test_a_bad_greedy_action_setting_lists_the_valid_ones():
         ValueError, match=r"greedy_action must be one of \('mean', 'executed_mean'\)"
     ):
         TrainConfig(greedy_action="argmax")
+
+
+def test_the_greedy_action_changes_evaluations_only_not_training(tmp_path):
+    import csv
+
+    logs, policies = {}, {}
+    for action in ("mean", "executed_mean"):
+        workdir = str(tmp_path / action)
+        train_lib.train(
+            workdir,
+            env="optimality_principles_pos_id2",
+            preset="tiny",
+            progress=False,
+            overrides=[f"greedy_action={action}"],
+        )
+        with open(f"{workdir}/log.csv") as f:
+            logs[action] = list(csv.DictReader(f))
+        policies[action] = np.load(f"{workdir}/policy.npz")
+    training = ("step", "updates", "episodes", "train_return", "train_success", "critic_loss")
+    for a, b in zip(logs["mean"], logs["executed_mean"]):
+        assert [a[k] for k in training] == [b[k] for k in training]
+    # ...while the evaluations, which act with it, did differ.
+    assert any(a["eval_return"] != b["eval_return"] for a, b in zip(*logs.values()))
+    for name in policies["mean"].files:
+        np.testing.assert_array_equal(policies["mean"][name], policies["executed_mean"][name])
