@@ -65,11 +65,7 @@ class LoadedPolicy:
         self._obs_mean, self._obs_std = arrays["obs_mean"], arrays["obs_std"]
         self._std_range = (float(arrays["std_min"]), float(arrays["std_max"]))
         self.env_name, self.seed, self.steps = env_name, seed, steps
-        if greedy_action not in acting.GREEDY_ACTIONS:
-            raise ValueError(
-                f"unknown greedy_action {greedy_action!r}; valid: {acting.GREEDY_ACTIONS}"
-            )
-        self.greedy_action = greedy_action
+        self.greedy_action = acting.check_greedy_action(greedy_action)
         self.obs_dim = int(self._obs_mean.shape[0])
         self.action_dim = int(self._params["mean"][1].shape[0])
         # Policies saved before the bounds were recorded all come from arm_suite's [0, 1] box.
@@ -100,8 +96,8 @@ def load_policy(workdir, greedy_action=None):
     """The latest saved policy of the run in `workdir` (see `agents.train`). Its deterministic
     action is the run's `greedy_action` (runs that predate the setting: 'mean'), or
     `greedy_action` if given."""
-    if greedy_action is not None and greedy_action not in acting.GREEDY_ACTIONS:
-        raise ValueError(f"unknown greedy_action {greedy_action!r}; valid: {acting.GREEDY_ACTIONS}")
+    if greedy_action is not None:  # checked here: inside the try below it would read as corruption
+        acting.check_greedy_action(greedy_action)
     path = os.path.join(workdir, POLICY_FILE)
     config_path = os.path.join(workdir, "config.json")
     if not os.path.exists(path) or not os.path.exists(config_path):

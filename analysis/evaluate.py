@@ -488,7 +488,9 @@ def _define_flags():
         (flags.DEFINE_integer, "rollouts", 1000, "evaluation rollouts"),
         (flags.DEFINE_bool, "sample", False, "sample actions instead of the deterministic one"),
         (
-            flags.DEFINE_enum,
+            lambda name, default, help_text: flags.DEFINE_enum(
+                name, default, list(GREEDY_ACTIONS), help_text
+            ),
             "greedy_action",
             None,
             "the deterministic action, instead of the run's own greedy_action",
@@ -500,11 +502,7 @@ def _define_flags():
         (flags.DEFINE_integer, "points", 100, "points of normalised time"),
     )
     for define, name, default, help_text in definitions:
-        if name in flags.FLAGS:
-            continue
-        if define is flags.DEFINE_enum:
-            define(name, default, list(GREEDY_ACTIONS), help_text)
-        else:
+        if name not in flags.FLAGS:
             define(name, default, help_text)
     return flags.FLAGS
 

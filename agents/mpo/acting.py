@@ -76,11 +76,16 @@ def executed_mean(mean: np.ndarray, std: np.ndarray) -> np.ndarray:
     return np.clip(value, -1.0, 1.0).astype(np.float32)
 
 
+def check_greedy_action(greedy_action: str) -> str:
+    """`greedy_action` if it names one of GREEDY_ACTIONS, else a ValueError listing them."""
+    if greedy_action not in GREEDY_ACTIONS:
+        raise ValueError(f"unknown greedy_action {greedy_action!r}; valid: {GREEDY_ACTIONS}")
+    return greedy_action
+
+
 def greedy(mean: np.ndarray, std: np.ndarray, greedy_action: str) -> np.ndarray:
     """The deterministic action of the Gaussian policy, agent space: its mean ('mean', Tonic's
     test action) or the mean of its executed, clipped action ('executed_mean')."""
-    if greedy_action == "mean":
+    if check_greedy_action(greedy_action) == "mean":
         return mean
-    if greedy_action == "executed_mean":
-        return executed_mean(mean, std)
-    raise ValueError(f"unknown greedy_action {greedy_action!r}; valid: {GREEDY_ACTIONS}")
+    return executed_mean(mean, std)
