@@ -188,6 +188,9 @@ def evaluate_trained(job, summary, resumed_from, start, train_start):
     if stop_requested() is not None:  # the driver is stopping: no evaluation to cut short
         raise TrainingStopped(f"{job.name}: stopped before evaluation", stop_requested())
     write_progress(job.workdir, phase="evaluating")
+    kept = keep_previous_evaluation(job.workdir, summary.get("steps"))
+    if kept:
+        _append_log(job, f"the evaluation of an earlier policy was moved to {kept}")
     metrics = evaluate_workdir(
         job.workdir,
         num_rollouts=job.rollouts,
@@ -347,15 +350,13 @@ def job_dir(study_dir, cell, seed):
 
 
 def is_finished(workdir) -> bool:
-    """Evaluation written and training finished (`agents.train.training_finished`: the step
-    budget reached, or stopped early after convergence)."""
+    """Training finished (`agents.train.training_finished`: the step budget reached, or
+    stopped early after convergence) and an evaluation of its final policy written (one of an
+    earlier policy, e.g. before `agents.train --set total_steps=N` extended the run, does not
+    count: the study evaluates the job again)."""
     summary = read_json(os.path.join(workdir, "summary.json"))
     config = read_json(os.path.join(workdir, "config.json"))
-    if (
-        not summary
-        or not config
-        or not os.path.exists(os.path.join(workdir, "evaluation", "metrics.json"))
-    ):
+    if not summary or not config or evaluated_step(workdir) != summary.get("steps"):
         return False
     try:
         from agents.config import TrainConfig
@@ -364,6 +365,52 @@ def is_finished(workdir) -> bool:
         return training_finished(summary, TrainConfig.from_dict(config["config"]))
     except (KeyError, TypeError, ValueError):  # unreadable: the job reruns, agents.train says why
         return False
+
+
+def evaluated_step(workdir) -> Optional[int]:
+    """Training step of the policy that `<workdir>/evaluation/metrics.json` evaluated (None
+    when there is no readable evaluation)."""
+    metrics = read_json(os.path.join(workdir, "evaluation", "metrics.json"))
+    try:
+        return int(metrics["policy_steps"])
+    except (TypeError, KeyError, ValueError):
+        return None
+
+
+def keep_previous_evaluation(workdir, steps) -> Optional[str]:
+    """Before a policy trained to `steps` is evaluated: an evaluation of another (earlier)
+    policy is moved to `evaluation_step_<its step>/` rather than overwritten, so extending a
+    job keeps the result it replaces. Returns the new path, or None when nothing moved."""
+    old = evaluated_step(workdir)
+    if old is None or old == steps:
+        return None
+    source = os.path.join(workdir, "evaluation")
+    target = os.path.join(workdir, f"evaluation_step_{old}")
+    suffix = 1
+    while os.path.exists(target):  # evaluated at that step before, with other settings
+        target = os.path.join(workdir, f"evaluation_step_{old}.{suffix}")
+        suffix += 1
+    os.rename(source, target)
+    return target
+
+
+def extension_budget(workdir, extend_to) -> Optional[int]:
+    """The step budget a job must be given to honour the study's `--extend_to N`: N when the
+    job has not converged (no summary.json, or one with converged false) and its saved budget
+    (config.json) is below N; None when it needs no extension (converged, or budget >= N)."""
+    if not extend_to:
+        return None
+    summary = read_json(os.path.join(workdir, "summary.json"))
+    if summary and summary.get("converged"):
+        return None
+    config = read_json(os.path.join(workdir, "config.json"))
+    try:
+        saved = int(config["config"]["total_steps"])
+    except (TypeError, KeyError, ValueError):  # not started (or unreadable: train says why)
+        saved = None
+    if saved is not None and saved >= int(extend_to):
+        return None
+    return int(extend_to)
 
 
 def load_result(workdir) -> Optional[dict]:

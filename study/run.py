@@ -19,7 +19,11 @@ Rerunning the same command skips finished jobs (metrics written and training fin
 resumes interrupted ones from their checkpoints and retries failed ones; a study directory
 keeps the preset, overrides and rollouts it was made with (other values are an error).  The
 report (analysis.report) covers every finished job in the study directory, whichever run made
-it.
+it.  `--extend_to N` gives the jobs that have not converged a larger budget: they train on from
+their checkpoints to N steps and are evaluated again (the earlier evaluation is kept as
+`evaluation_step_<step>/`); converged jobs are left as they are.
+
+  python -m study --cells '*_id5' --seeds 3 --extend_to 9000000   # after a first pass
 
 Test hook: ARM_STUDY_INJECT_FAILURE='<pattern>[=<attempts>],...' makes the jobs of the
 matching cells raise on their first <attempts> attempts (default: every attempt).
@@ -156,6 +160,7 @@ def run_study(
     inject_failures: Optional[Mapping[str, int]] = None,
     progress_every: float = PROGRESS_EVERY_S,
     population_size=None,
+    extend_to=None,
 ) -> dict:
     """Runs the selected (cell, seed) jobs not finished yet, then writes the report.
 
@@ -170,7 +175,11 @@ def run_study(
         population_size jobs as one agents.population; default
         backends.DEFAULT_POPULATION_SIZE) or 'ray' (ray_address '' = a local instance;
         ray_num_cpus per task).  retries: extra attempts of a failed job.  inject_failures:
-        test hook {cell pattern: attempts that fail}.
+        test hook {cell pattern: attempts that fail}.  extend_to: a step budget N (None: off);
+        every selected job that has not converged and whose budget is below N trains on to N
+        steps (from its last checkpoint; `agents.train --set total_steps=N`) and is evaluated
+        again, its earlier evaluation kept as `evaluation_step_<step>/`; converged jobs are
+        left as they are.
 
     Returns:
       dict(report (path), results (finished jobs in the study dir), failures (this run's),
@@ -196,14 +205,21 @@ def run_study(
         )
     if population_size is not None and int(population_size) < 1:
         raise ValueError(f"population_size must be >= 1, got {population_size!r}")
-    apply_overrides(get_preset(preset), overrides)  # a bad preset / --set fails here, not 48x
+    study_config = apply_overrides(get_preset(preset), overrides)  # fails here, not 48x
+    if extend_to is not None:
+        if int(extend_to) <= study_config.total_steps:
+            raise ValueError(
+                f"extend_to must exceed the study's budget of {study_config.total_steps} steps "
+                f"(preset {preset!r} with its overrides), got {extend_to!r}"
+            )
+        extend_to = int(extend_to)
     if concurrency is None:
         concurrency = os.cpu_count() or 1  # single-threaded jobs: one per core
     study_dir = os.path.abspath(study_dir)
     check_study_settings(
         study_dir,
         dict(preset=preset, overrides=overrides, rollouts=int(rollouts)),
-        dict(cells=cells, seeds=seeds, backend=backend, video=bool(video)),
+        dict(cells=cells, seeds=seeds, backend=backend, video=bool(video), extend_to=extend_to),
     )
     injections = dict(parse_injections(os.environ.get(INJECT_ENV)), **(inject_failures or {}))
 
@@ -211,9 +227,13 @@ def run_study(
     for cell in cells:
         for seed in seeds:
             workdir = job_dir(study_dir, cell, seed)
-            if is_finished(workdir):
+            budget = jobs.extension_budget(workdir, extend_to)
+            if budget is None and is_finished(workdir):
                 skipped.append(f"{cell}/seed_{seed}")
                 continue
+            # An extension is one more override; agents.train accepts a larger total_steps
+            # for an existing run and refuses every other change.
+            job_overrides = tuple(overrides) + ((f"total_steps={budget}",) if budget else ())
             fail = max([n for p, n in injections.items() if fnmatch.fnmatchcase(cell, p)] or [0])
             todo.append(
                 Job(
@@ -221,16 +241,22 @@ def run_study(
                     seed,
                     workdir,
                     preset,
-                    tuple(overrides),
+                    job_overrides,
                     int(rollouts),
                     bool(video),
                     0,
                     fail,
                 )
             )
+    extended = [j.name for j in todo if len(j.overrides) > len(overrides)]
     log(
         f"{len(cells)} cell(s) x {len(seeds)} seed(s): {len(skipped)} finished, "
         f"{len(todo)} to run on {backend}"
+        + (
+            f" ({len(extended)} not converged, trained on to {extend_to} steps)"
+            if extend_to
+            else ""
+        )
         + (f" ({concurrency} at a time)" if backend == "local" else "")
         + (
             f" (populations of up to {population_size or backends.DEFAULT_POPULATION_SIZE} "
@@ -368,6 +394,13 @@ def _define_flags():
     flags.DEFINE_float("ray_num_cpus", 1, "ray backend: CPUs reserved per job")
     flags.DEFINE_integer("retries", 2, "extra attempts of a failed job")
     flags.DEFINE_bool("novideo", False, "skip the evaluation videos")
+    flags.DEFINE_integer(
+        "extend_to",
+        None,
+        "train every selected job that has not converged on to this many steps (from its "
+        "last checkpoint) and evaluate it again; converged jobs are kept as they are. Must "
+        "exceed the study's budget (the preset's total_steps with --set)",
+    )
 
 
 def main(argv=None):
@@ -392,6 +425,7 @@ def main(argv=None):
                 FLAGS.ray_num_cpus,
                 FLAGS.retries,
                 population_size=FLAGS.population_size,
+                extend_to=FLAGS.extend_to,
             )
         except KeyboardInterrupt as e:
             # run_study has said "interrupted" and stopped its jobs after their checkpoints; a

@@ -268,7 +268,8 @@ def test_job_progress_status_view_and_progress_lines(tmp_path, capsys):
     )
     os.makedirs(os.path.join(finished, "evaluation"))
     files.write_json_atomic(
-        os.path.join(finished, "evaluation", "metrics.json"), dict(success_rate=1.0)
+        os.path.join(finished, "evaluation", "metrics.json"),
+        dict(success_rate=1.0, policy_steps=400),
     )
     assert jobs.is_finished(finished)  # stopped early after convergence: finished
     files.write_json_atomic(
@@ -408,6 +409,67 @@ def test_resume_skip_retry_and_failure_report(tmp_path):
         run.run_study(tmp_path, [done], **dict(RUN, preset="paper"))
     with pytest.raises(ValueError, match="overrides"):
         run.run_study(tmp_path, [done], **dict(RUN, overrides=[]))
+
+
+def _steps_logged(workdir):
+    with open(os.path.join(workdir, "log.csv")) as f:
+        return [int(float(r["step"])) for r in csv.DictReader(f)]
+
+
+def test_extend_to_trains_unconverged_jobs_on_and_keeps_their_evaluation(tmp_path):
+    from agents.train import train
+
+    cell = "baseline_pos_id2"
+    workdir = jobs.job_dir(tmp_path, cell, 0)
+    run.run_study(tmp_path, [cell], **RUN)
+    summary = json.load(open(os.path.join(workdir, "summary.json")))
+    assert summary["steps"] == 1000 and not summary["converged"]  # DEP alone: not converged
+
+    with pytest.raises(ValueError, match="extend_to must exceed the study's budget of 1000"):
+        run.run_study(tmp_path, [cell], extend_to=1000, **RUN)
+
+    out = run.run_study(tmp_path, [cell], extend_to=1500, **RUN)
+    assert out["ran"] == [f"{cell}/seed_0"] and out["skipped"] == []
+    assert _steps_logged(workdir) == [500, 1000, 1500]  # continued, no row twice
+    config = json.load(open(os.path.join(workdir, "config.json")))
+    assert config["config"]["total_steps"] == 1500
+    assert json.load(open(os.path.join(workdir, "summary.json")))["steps"] == 1500
+    assert jobs.evaluated_step(workdir) == 1500
+    kept = os.path.join(workdir, "evaluation_step_1000", "metrics.json")
+    assert json.load(open(kept))["policy_steps"] == 1000  # the replaced result is kept
+    assert "evaluation_step_1000" in open(os.path.join(workdir, "job.log")).read()
+    assert [r["steps"] for r in out["results"]] == [1500]
+    assert json.load(open(tmp_path / "study.json"))["runs"][-1]["extend_to"] == 1500
+
+    # a plain rerun keeps the larger budget: the job is finished, not refused or retrained
+    out = run.run_study(tmp_path, [cell], **RUN)
+    assert out["skipped"] == [f"{cell}/seed_0"] and out["failures"] == []
+
+    # extended outside the study (agents.train): the stale evaluation does not count
+    train(workdir, overrides=FAST + ["total_steps=2000"], progress=False)
+    assert not jobs.is_finished(workdir)
+    out = run.run_study(tmp_path, [cell], **RUN)
+    assert out["ran"] == [f"{cell}/seed_0"] and jobs.evaluated_step(workdir) == 2000
+    assert os.path.exists(os.path.join(workdir, "evaluation_step_1500", "metrics.json"))
+    assert _steps_logged(workdir) == [500, 1000, 1500, 2000]
+
+
+def test_extension_budget_only_for_jobs_that_have_not_converged(tmp_path):
+    def job(name, converged=None, total=None):
+        workdir = tmp_path / name
+        workdir.mkdir()
+        if total is not None:
+            files.write_json_atomic(workdir / "config.json", dict(config=dict(total_steps=total)))
+        if converged is not None:
+            files.write_json_atomic(workdir / "summary.json", dict(converged=converged))
+        return str(workdir)
+
+    assert jobs.extension_budget(job("converged", True, 1000), 5000) is None
+    assert jobs.extension_budget(job("failed", False, 1000), 5000) == 5000
+    assert jobs.extension_budget(job("interrupted", None, 1000), 5000) == 5000
+    assert jobs.extension_budget(job("not_started"), 5000) == 5000
+    assert jobs.extension_budget(job("budget_enough", False, 5000), 5000) is None
+    assert jobs.extension_budget(job("off", False, 1000), None) is None
 
 
 # ----------------------------------------------------------------------------- Ray
