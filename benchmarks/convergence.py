@@ -2,6 +2,7 @@
 
   python benchmarks/convergence.py --preset study --study_dir study_runs/convergence
   python benchmarks/convergence.py --summarize /work/exp/run_a /work/exp/run_b   # existing runs
+  python benchmarks/convergence.py --extend_to 9000000   # then: unconverged jobs to 9e6 steps
 
 Trains (through `study.run`, local backend: one single-threaded job per core) and
 evaluates every panel job, then prints per cell and seed: whether and when (env steps, wall
@@ -158,6 +159,12 @@ def main():
     parser.add_argument("--study_dir", default="study_runs/convergence")
     parser.add_argument("--concurrency", type=int, default=os.cpu_count())
     parser.add_argument("--summarize", nargs="*", help="only summarize these run directories")
+    parser.add_argument(
+        "--extend_to",
+        type=int,
+        default=None,
+        help="after a first pass: train the jobs that have not converged on to this many steps",
+    )
     args = parser.parse_args()
     if args.summarize:
         rows = [job_row(w) for w in args.summarize]
@@ -182,6 +189,7 @@ def main():
                     rollouts=args.rollouts,
                     video=False,
                     concurrency=args.concurrency,
+                    extend_to=args.extend_to,
                 )
         except KeyboardInterrupt as e:  # run_study said "interrupted"; the same command resumes
             sys.exit(backends.exit_status(e))
