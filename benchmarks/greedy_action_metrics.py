@@ -10,15 +10,19 @@ workdirs.
 """
 
 import argparse
+import os
+import sys
 import warnings
 
 import numpy as np
 
-import agents
-import arm_suite
-from agents.mpo.acting import GREEDY_ACTIONS
-from analysis import evaluate
-from analysis import rollouts as rollouts_lib
+# Runnable from a checkout without installing it, like the other benchmarks.
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+import agents  # noqa: E402
+import arm_suite  # noqa: E402
+from agents.mpo.acting import GREEDY_ACTIONS  # noqa: E402
+from analysis import evaluate  # noqa: E402
+from analysis import rollouts as rollouts_lib  # noqa: E402
 
 KEYS = ("success_rate", "p_line", "v_bell", "u_triphasic", "movement_time")
 

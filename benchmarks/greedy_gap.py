@@ -9,22 +9,29 @@ wherever the Gaussian reaches past a bound of the action box. For each mode this
 success rate, how its failures end (distance to the goal at the time limit, m, beside the
 cell's tolerance; how many at rest, hand speed < 1 mm/s: parked at a fixed point outside the
 tolerance rather than still moving), and the success per band of the goal's joint margin (how
-far inside the 0-120 degree joint ranges its joint angles lie). All modes see the same targets
-(episode i has environment seed `--seed` + i).
+far inside the 0-120 degree joint ranges its joint angles lie) and per band of the goal's
+shoulder angle, with where that band's failures end (median final shoulder and elbow angles):
+a policy that has learned only part of the workspace fails far from the goal in whole bands,
+ending folded against the elbow's stop or hanging. All modes see the same targets (episode i
+has environment seed `--seed` + i).
 """
 
 import argparse
 import json
 import os
+import sys
 
 import numpy as np
 
-import agents
-import arm_suite
-from arm_suite import arm as arm_lib
+# Runnable from a checkout without installing it, like the other benchmarks.
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+import agents  # noqa: E402
+import arm_suite  # noqa: E402
+from arm_suite import arm as arm_lib  # noqa: E402
 
 AT_REST = 1e-3  # m/s
 MARGIN_BANDS = (0, 5, 10, 20, 60)  # degrees: success is printed per band of the goal's margin
+SHOULDER_BANDS = (0, 40, 70, 90, 120)  # degrees: and per band of the goal's shoulder angle
 
 
 def actor(workdir, mode, seed):
@@ -38,24 +45,31 @@ def actor(workdir, mode, seed):
 MODES = ("mean", "executed_mean", "sampled")
 
 
+def goal_joint_angles_deg(goal):
+    """(shoulder, elbow) angles, degrees, that put the hand at the goal (inverse kinematics)."""
+    return np.rad2deg(arm_lib.inverse_kinematics(goal[0], goal[1]))
+
+
 def joint_margin_deg(goal):
     """Degrees between the goal's joint angles (inverse kinematics) and the nearer end of the
     joint range, the smaller over both joints."""
-    angles = np.rad2deg(arm_lib.inverse_kinematics(goal[0], goal[1]))
+    angles = goal_joint_angles_deg(goal)
     lo, hi = arm_lib.JOINT_RANGE_DEG
     return float(np.min(np.minimum(angles - lo, hi - angles)))
 
 
 def run_episodes(cell, act, episodes, seed, targets):
     """-> list of (success, final distance to the goal (m), final hand speed (m/s), the goal's
-    joint margin (degrees: how far its nearer joint angle lies inside the joint range)).
+    joint margin (degrees: how far its nearer joint angle lies inside the joint range), the
+    goal's shoulder angle (degrees), the final (shoulder, elbow) angles (degrees)).
     `targets`: arm_suite.load's target_distribution and target_joint_margin_deg."""
     env = arm_suite.load(cell, observation_mode="flat", **targets)
     results = []
     for i in range(episodes):
         env.random_state.seed(seed + i)  # targets and noise as arm_suite.load(seed=seed + i)
         time_step = env.reset()
-        margin = joint_margin_deg(arm_suite.signal(time_step.observation, "goal_position"))
+        goal = arm_suite.signal(time_step.observation, "goal_position")
+        margin, goal_shoulder = joint_margin_deg(goal), goal_joint_angles_deg(goal)[0]
         while not time_step.last():
             obs = arm_suite.policy_observation(time_step.observation)[None]
             time_step = env.step(act(obs)[0])
@@ -65,7 +79,8 @@ def run_episodes(cell, act, episodes, seed, targets):
         speed = float(np.linalg.norm(arm_suite.signal(obs, "hand_velocity")))
         # An episode ends before its time limit only at success (the task's termination).
         success = time_step.discount == 0.0
-        results.append((success, distance, speed, margin))
+        final = tuple(np.rad2deg(arm_suite.signal(obs, "joint_position")))
+        results.append((success, distance, speed, margin, float(goal_shoulder), final))
     return results, env.task.position_tolerance
 
 
@@ -111,7 +126,7 @@ def main():
         results, tolerance = run_episodes(
             policy.env_name, actor(args.workdir, mode, args.seed), args.episodes, args.seed, targets
         )
-        failed = [(d, v) for ok, d, v, _ in results if not ok]
+        failed = [(r[1], r[2]) for r in results if not r[0]]
         line = f"{mode:13s}: success {1 - len(failed) / len(results):.2f} of {len(results)}"
         if failed:
             distances = np.array([d for d, _ in failed])
@@ -124,10 +139,28 @@ def main():
         print(line)
         bands = []
         for lo, hi in zip(MARGIN_BANDS, MARGIN_BANDS[1:]):
-            inside = [ok for ok, _, _, m in results if lo <= m < hi]
+            inside = [r[0] for r in results if lo <= r[3] < hi]
             if inside:
                 bands.append(f"{lo}-{hi} deg: {np.mean(inside):.2f} of {len(inside)}")
         print("               by the goal's joint margin: " + ", ".join(bands))
+        print("               by the goal's shoulder angle: " + shoulder_bands(results))
+
+
+def shoulder_bands(results):
+    """Success per band of the goal's shoulder angle, and the band's failures' median final
+    (shoulder, elbow) angles, degrees."""
+    bands = []
+    for lo, hi in zip(SHOULDER_BANDS, SHOULDER_BANDS[1:]):
+        inside = [r for r in results if lo <= r[4] < hi]
+        if not inside:
+            continue
+        text = f"{lo}-{hi} deg: {np.mean([r[0] for r in inside]):.2f} of {len(inside)}"
+        failed = np.array([r[5] for r in inside if not r[0]])
+        if len(failed):
+            shoulder, elbow = np.median(failed, axis=0)
+            text += f" (failures end at {shoulder:.0f}/{elbow:.0f} deg)"
+        bands.append(text)
+    return ", ".join(bands)
 
 
 if __name__ == "__main__":
