@@ -26,9 +26,10 @@ PRESETS = {
     # convergence criterion, analysis) act with the mean of the executed, clipped action. At
     # a 1-cm tolerance the Gaussian mean parks the hand 1-2 cm off (it drops the ~0.1
     # activation that clipped samples give a muscle at command 0), worst at the flexed end of
-    # the joint ranges; the executed mean, less often (BUILD_NOTES.md, session 7). With both, an
-    # optimality_principles ID-5 agent converged at 4.4e6 steps: the budget is 5e6 (converged
-    # runs stop 3e5 steps after convergence, so only unconverged ones pay for it).
+    # the joint ranges; the executed mean, less often (BUILD_NOTES.md, session 7). The budget
+    # is 1e7 steps: optimality_principles ID-5 agents converged at 4.1e6 and 4.4e6 steps, one
+    # at 4.6e6 had not, and a hybrid ID-5 agent converged at 7.4e6 (session 8); converged runs
+    # stop 3e5 steps after convergence, so only unconverged ones pay for the budget.
     "study": TrainConfig(
         mpo=MPOConfig(
             hidden_sizes=(128, 128),
@@ -38,7 +39,7 @@ PRESETS = {
             steps_before_batches=1_000_000,
             replay_size=1_000_000,
         ),
-        total_steps=5_000_000,
+        total_steps=10_000_000,
         eval_every=100_000,
         eval_episodes=20,
         checkpoint_every=100_000,
