@@ -1,0 +1,101 @@
+"""Where exploration holds the hand still enough: the relabelling's successes, by joint region.
+
+  python benchmarks/still_moments.py --cell optimality_principles_pos_vel_acc_id5 --steps 100000
+
+Hindsight relabelling (agents/hindsight.py) can only teach goals where some episode held the
+hand still enough for the cell's requirement. This runs `--steps` env steps of one explorer
+with no learning, at the `study` preset's settings, and counts such moments (the goal space's
+`achievable` test on every stored transition) by where the hand was, in joint angles (inverse
+kinematics): inside both joint ranges by at least `--margin_deg` (the training targets' region
+at the study preset), and per band of the shoulder angle. Explorers: `dep` (the paper's
+DEP-only warm-up; `--set dep.kappa=10` etc. vary it), `uniform` (Tonic's warm-up: uniform
+random actions) and `policy` (samples of the untrained Gaussian policy, how the agent acts
+right after the warm-up, DEP interventions aside).
+"""
+
+import argparse
+import dataclasses
+import os
+import sys
+
+import numpy as np
+
+# Runnable from a checkout without installing it, like the other benchmarks.
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+from agents.config import apply_overrides  # noqa: E402
+from agents.loop import Trainer  # noqa: E402
+from agents.presets import get_preset  # noqa: E402
+from arm_suite import arm as arm_lib  # noqa: E402
+
+EXPLORERS = ("dep", "uniform", "policy")
+SHOULDER_BANDS = (0, 40, 70, 90, 120)  # degrees
+
+
+def explore(cell, explorer, steps, seed, overrides=()):
+    """(next observations (N, d), achievable (N,) bool, achieved hand positions (N, 2) m) of
+    `steps` env steps of `explorer` (see EXPLORERS) on `cell`, nothing learned."""
+    base = apply_overrides(get_preset("study"), list(overrides))
+    if explorer == "uniform":
+        base = dataclasses.replace(base, use_dep=False)
+    config = dataclasses.replace(
+        base,
+        total_steps=steps,
+        mpo=dataclasses.replace(base.mpo, steps_before_batches=steps + 1, replay_size=steps),
+    )
+    trainer = Trainer(cell, seed, config)
+    if explorer == "policy":
+        trainer._act = lambda obs, lengths: trainer.policy(obs, deterministic=False)
+    while trainer.steps < steps:
+        trainer.collect()
+    replay = trainer.replay
+    stored = replay.state_dict()["next_observation"]
+    next_obs = stored.reshape(-1, stored.shape[-1])
+    space = replay.goal_space
+    return next_obs, space.achievable(next_obs), next_obs[:, space.achieved][:, :2]
+
+
+def joint_angles_deg(hands):
+    """(N, 2) shoulder and elbow angles (degrees) that put the hand at each (x, y) (m)."""
+    return np.rad2deg(np.array([arm_lib.inverse_kinematics(x, y) for x, y in hands]))
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--cell", default="optimality_principles_pos_vel_acc_id5")
+    parser.add_argument("--steps", type=int, default=100_000)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--explorers", default=",".join(EXPLORERS))
+    parser.add_argument("--margin_deg", type=float, default=10.0)
+    parser.add_argument("--set", action="append", default=[], help="config override field=value")
+    args = parser.parse_args()
+    explorers = args.explorers.split(",")
+    for explorer in explorers:
+        if explorer not in EXPLORERS:
+            parser.error(f"--explorers: unknown {explorer!r}; valid: {', '.join(EXPLORERS)}")
+    lo, hi = arm_lib.JOINT_RANGE_DEG
+    for explorer in explorers:
+        _, still, hands = explore(args.cell, explorer, args.steps, args.seed, args.set)
+        angles = joint_angles_deg(hands)
+        inner = np.all((angles >= lo + args.margin_deg) & (angles <= hi - args.margin_deg), axis=1)
+        bands = []
+        for b_lo, b_hi in zip(SHOULDER_BANDS, SHOULDER_BANDS[1:]):
+            band = inner & (angles[:, 0] >= b_lo) & (angles[:, 0] < b_hi)
+            bands.append(f"{b_lo}-{b_hi}: {band.mean():.3f} / {np.sum(band & still)}")
+        print(
+            f"{args.cell} {explorer} {' '.join(args.set)}: {len(still)} steps, hand still enough "
+            f"in {still.mean():.4f} of them; inside the joint ranges by {args.margin_deg:g} deg: "
+            f"{inner.mean():.3f} of the time, {np.sum(inner & still)} still moments"
+        )
+        print(
+            "    by shoulder angle (deg), share of time / still moments there: " + ", ".join(bands)
+        )
+        if still.any():
+            print(
+                "    still moments' elbow angle percentiles 5/50/95: "
+                + " / ".join(f"{v:.0f}" for v in np.nanpercentile(angles[still, 1], [5, 50, 95]))
+                + " deg"
+            )
+
+
+if __name__ == "__main__":
+    main()
