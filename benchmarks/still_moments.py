@@ -35,16 +35,16 @@ def explore(cell, explorer, steps, seed, overrides=()):
     """(next observations (N, d), achievable (N,) bool, achieved hand positions (N, 2) m) of
     `steps` env steps of `explorer` (see EXPLORERS) on `cell`, nothing learned."""
     base = apply_overrides(get_preset("study"), list(overrides))
-    if explorer == "uniform":
-        base = dataclasses.replace(base, use_dep=False)
+    # Only `collect` runs (no update): the policy explorer is the trainer past its warm-up
+    # with DEP off, so it samples its untrained Gaussian policy.
+    warmup = 0 if explorer == "policy" else steps + 1
     config = dataclasses.replace(
         base,
+        use_dep=explorer == "dep",
         total_steps=steps,
-        mpo=dataclasses.replace(base.mpo, steps_before_batches=steps + 1, replay_size=steps),
+        mpo=dataclasses.replace(base.mpo, steps_before_batches=warmup, replay_size=steps),
     )
     trainer = Trainer(cell, seed, config)
-    if explorer == "policy":
-        trainer._act = lambda obs, lengths: trainer.policy(obs, deterministic=False)
     while trainer.steps < steps:
         trainer.collect()
     replay = trainer.replay
