@@ -22,18 +22,19 @@ import numpy as np
 
 # Runnable from a checkout without installing it, like the other benchmarks.
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+from greedy_gap import SHOULDER_BANDS  # noqa: E402  (benchmarks/ is the script directory)
+
 from agents.config import apply_overrides  # noqa: E402
 from agents.loop import Trainer  # noqa: E402
 from agents.presets import get_preset  # noqa: E402
 from arm_suite import arm as arm_lib  # noqa: E402
 
 EXPLORERS = ("dep", "uniform", "policy")
-SHOULDER_BANDS = (0, 40, 70, 90, 120)  # degrees
 
 
 def explore(cell, explorer, steps, seed, overrides=()):
-    """(next observations (N, d), achievable (N,) bool, achieved hand positions (N, 2) m) of
-    `steps` env steps of `explorer` (see EXPLORERS) on `cell`, nothing learned."""
+    """(achievable (N,) bool, achieved hand positions (N, 2) m) of the N = `steps` env steps
+    of `explorer` (see EXPLORERS) on `cell`, nothing learned."""
     base = apply_overrides(get_preset("study"), list(overrides))
     # Only `collect` runs (no update): the policy explorer is the trainer past its warm-up
     # with DEP off, so it samples its untrained Gaussian policy.
@@ -51,12 +52,7 @@ def explore(cell, explorer, steps, seed, overrides=()):
     stored = replay.state_dict()["next_observation"]
     next_obs = stored.reshape(-1, stored.shape[-1])
     space = replay.goal_space
-    return next_obs, space.achievable(next_obs), next_obs[:, space.achieved][:, :2]
-
-
-def joint_angles_deg(hands):
-    """(N, 2) shoulder and elbow angles (degrees) that put the hand at each (x, y) (m)."""
-    return np.rad2deg(np.array([arm_lib.inverse_kinematics(x, y) for x, y in hands]))
+    return space.achievable(next_obs), next_obs[:, space.achieved][:, :2]
 
 
 def main():
@@ -72,11 +68,11 @@ def main():
     for explorer in explorers:
         if explorer not in EXPLORERS:
             parser.error(f"--explorers: unknown {explorer!r}; valid: {', '.join(EXPLORERS)}")
-    lo, hi = arm_lib.JOINT_RANGE_DEG
     for explorer in explorers:
-        _, still, hands = explore(args.cell, explorer, args.steps, args.seed, args.set)
-        angles = joint_angles_deg(hands)
-        inner = np.all((angles >= lo + args.margin_deg) & (angles <= hi - args.margin_deg), axis=1)
+        still, hands = explore(args.cell, explorer, args.steps, args.seed, args.set)
+        shoulder, elbow = arm_lib.inverse_kinematics(hands[:, 0], hands[:, 1])  # rad
+        inner = arm_lib.within_joint_limits(shoulder, elbow, np.deg2rad(args.margin_deg))
+        angles = np.rad2deg(np.stack([shoulder, elbow], axis=1))
         bands = []
         for b_lo, b_hi in zip(SHOULDER_BANDS, SHOULDER_BANDS[1:]):
             band = inner & (angles[:, 0] >= b_lo) & (angles[:, 0] < b_hi)
