@@ -223,7 +223,7 @@ def run_study(
     )
     injections = dict(parse_injections(os.environ.get(INJECT_ENV)), **(inject_failures or {}))
 
-    todo, skipped = [], []
+    todo, skipped, extended = [], [], []
     for cell in cells:
         for seed in seeds:
             workdir = job_dir(study_dir, cell, seed)
@@ -234,6 +234,8 @@ def run_study(
             # An extension is one more override; agents.train accepts a larger total_steps
             # for an existing run and refuses every other change.
             job_overrides = tuple(overrides) + ((f"total_steps={budget}",) if budget else ())
+            if budget:
+                extended.append(f"{cell}/seed_{seed}")
             fail = max([n for p, n in injections.items() if fnmatch.fnmatchcase(cell, p)] or [0])
             todo.append(
                 Job(
@@ -248,7 +250,6 @@ def run_study(
                     fail,
                 )
             )
-    extended = [j.name for j in todo if len(j.overrides) > len(overrides)]
     log(
         f"{len(cells)} cell(s) x {len(seeds)} seed(s): {len(skipped)} finished, "
         f"{len(todo)} to run on {backend}"
