@@ -129,6 +129,40 @@ def print_table(rows):
     print("steps / minutes: at convergence when conv = yes, else the steps and time run so far")
 
 
+def cell_medians(rows):
+    """Per cell: (seeds finished, seeds converged, seeds still running, median CPU minutes to
+    convergence over the finished seeds), in the order the cells first appear. A finished seed
+    that did not converge counts as never (infinite), so the median is infinite when half or
+    more of a cell's finished seeds did not converge, and NaN when none has finished. The
+    issue's per-cell target is on this median."""
+    cells = {}
+    for row in rows:
+        cells.setdefault(row["cell"], []).append(row)
+    out = {}
+    for cell, seeds in cells.items():
+        finished = [r for r in seeds if r["finished"] or r["converged"]]
+        minutes = [r["converged_cpu_s"] / 60 if r["converged"] else float("inf") for r in finished]
+        median = float(np.median(minutes)) if minutes else float("nan")
+        converged = sum(bool(r["converged"]) for r in finished)
+        out[cell] = (len(finished), converged, len(seeds) - len(finished), median)
+    return out
+
+
+def print_cell_medians(rows, target_min=45.0):
+    print(
+        f"per cell: CPU minutes to convergence, median over its finished seeds (a seed that did "
+        f"not converge counts as never; target <= {target_min:g})"
+    )
+    for cell, (finished, converged, running, median) in cell_medians(rows).items():
+        if finished == 0:
+            verdict = "no seed finished"
+        else:
+            met = "met" if median <= target_min else "not met"
+            verdict = f"median {_fmt(median, '.1f') if np.isfinite(median) else 'never'} ({met})"
+        running_text = f", {running} still running" if running else ""
+        print(f"  {cell:40s} {converged} of {finished} converged{running_text}: {verdict}")
+
+
 def print_cost(rows):
     """The full study's core-hours, extrapolated from the panel's CPU time per job."""
     # A job's whole CPU time (warm-up, learning, the margin after convergence), not only the
@@ -200,6 +234,7 @@ def main():
             for seed in job_seeds
         ]
     print_table(rows)
+    print_cell_medians(rows)
     print_cost(rows)
 
 

@@ -1,7 +1,9 @@
 """The convergence criterion, stopping after convergence, and extending a finished run."""
 
 import csv
+import importlib.util
 import json
+import math
 import os
 
 import pytest
@@ -35,6 +37,39 @@ def test_convergence_needs_both_successes_at_consecutive_evaluations():
     assert train_lib.convergence(rows, consecutive=3)["step"] == "600"
     assert train_lib.convergence(rows, success=1.0)["step"] == "600"
     assert train_lib.convergence(rows[:4]) is None
+
+
+def _benchmark(name):
+    path = os.path.join(os.path.dirname(os.path.dirname(__file__)), "benchmarks", name + ".py")
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _job(cell, finished, converged, cpu_min=None):
+    return dict(
+        cell=cell, finished=finished, converged=converged, converged_cpu_s=(cpu_min or 0) * 60
+    )
+
+
+def test_cell_medians_count_unconverged_seeds_as_never():
+    rows = [
+        _job("a", True, True, 63.0),
+        _job("a", True, True, 84.0),
+        _job("a", True, False),  # budget spent: never
+        _job("b", True, True, 75.0),
+        _job("b", True, False),
+        _job("c", False, True, 40.0),  # converged, still running its margin: counts
+        _job("c", False, False),  # running, not converged: not counted yet
+        _job("d", False, False),
+    ]
+    medians = _benchmark("convergence").cell_medians(rows)
+    assert list(medians) == ["a", "b", "c", "d"]
+    assert medians["a"] == (3, 2, 0, 84.0)
+    assert medians["b"][:3] == (2, 1, 0) and math.isinf(medians["b"][3])
+    assert medians["c"] == (1, 1, 1, 40.0)
+    assert medians["d"][:3] == (0, 0, 1) and math.isnan(medians["d"][3])
 
 
 def test_convergence_treats_missing_values_as_not_met():
