@@ -24,30 +24,52 @@ def log(message):
     print(f"[arm-study {time.strftime('%H:%M:%S')}] {message}", flush=True)
 
 
-def _last_log_row(workdir) -> dict:
-    """The newest row of `<workdir>/log.csv` (agents.train's evaluation log), {} if none."""
+def _log_rows(workdir) -> List[dict]:
+    """The rows of `<workdir>/log.csv` (agents.train's evaluation log), [] if none."""
     try:
         with open(os.path.join(workdir, "log.csv"), newline="") as f:
-            rows = list(csv.DictReader(f))
+            return list(csv.DictReader(f))
     except (OSError, csv.Error):
-        return {}
-    return rows[-1] if rows else {}
+        return []
+
+
+def _converged_step(rows):
+    """The step of the first log row the run itself marked converged, None if none."""
+    for row in rows:
+        if as_float(row.get("converged")) == 1.0:
+            return int(float(row["step"]))
+    return None
 
 
 def job_progress(workdir, now=None) -> dict:
     """Where one job stands, from its files: state ('finished', 'training', 'evaluating',
     'interrupted', 'not started'), steps, total_steps, steps_per_s (env steps/s lately),
-    eta_s (s, at that rate), eval_success / target_success (greedy success on random
-    training targets / the fixed evaluation target at the last evaluation, eval_step) and
-    age_s (s since the job last wrote progress.json)."""
+    eta_s (s, at that rate, to where the run will stop: its budget, or stop_after_converged
+    steps past convergence once it has converged), eta_is_bound (True while a run that stops
+    after convergence has not converged: eta_s is then the time to its budget, an upper
+    bound), eval_success / target_success (greedy success on random training targets / the
+    fixed evaluation target at the last evaluation, eval_step) and age_s (s since the job last
+    wrote progress.json)."""
     now = time.time() if now is None else now
-    out = dict(state="not started", steps=None, total_steps=None, steps_per_s=None, eta_s=None)
+    out = dict(
+        state="not started",
+        steps=None,
+        total_steps=None,
+        steps_per_s=None,
+        eta_s=None,
+        eta_is_bound=False,
+    )
     config = read_json(os.path.join(workdir, "config.json")) or {}
     try:
         out["total_steps"] = int(config["config"]["total_steps"])
     except (KeyError, TypeError, ValueError):
         pass
-    row = _last_log_row(workdir)
+    try:
+        stop_after = int(config["config"].get("stop_after_converged") or 0)
+    except (KeyError, TypeError, ValueError, AttributeError):
+        stop_after = 0
+    rows = _log_rows(workdir)
+    row = rows[-1] if rows else {}
     out["eval_step"] = int(float(row["step"])) if row.get("step") else None
     out["eval_success"] = as_float(row.get("eval_success")) if row else None
     out["target_success"] = (
@@ -76,7 +98,14 @@ def job_progress(workdir, now=None) -> dict:
     rate = progress.get("steps_per_s")
     if running and rate and out["total_steps"]:
         out["steps_per_s"] = float(rate)
-        out["eta_s"] = max(0.0, (out["total_steps"] - out["steps"]) / float(rate))
+        end = out["total_steps"]
+        if stop_after > 0:
+            converged_at = _converged_step(rows)
+            if converged_at is None:
+                out["eta_is_bound"] = True
+            else:
+                end = min(end, converged_at + stop_after)
+        out["eta_s"] = max(0.0, (end - out["steps"]) / float(rate))
     return out
 
 
@@ -104,8 +133,14 @@ def progress_line(name, p: Mapping) -> str:
             text += f" (target {fmt_num(p['target_success'])})"
         text += f" at step {p['eval_step']:,}"
     if p.get("steps_per_s"):
-        text += f", {p['steps_per_s']:.0f} steps/s, ETA {_duration(p.get('eta_s'))}"
+        text += f", {p['steps_per_s']:.0f} steps/s, ETA {_eta(p)}"
+        if p.get("eta_is_bound"):
+            text += " (to the budget; a run stops soon after it converges)"
     return text
+
+
+def _eta(p) -> str:
+    return ("<= " if p.get("eta_is_bound") else "") + _duration(p.get("eta_s"))
 
 
 class ProgressReporter:
@@ -203,7 +238,7 @@ def format_status(rows: Sequence[Mapping]) -> str:
                 "" if p.get("eval_step") is None else fmt_num(p.get("eval_success")),
                 "" if p.get("target_success") is None else fmt_num(p["target_success"]),
                 f"{p['steps_per_s']:.0f}" if p.get("steps_per_s") else "",
-                _duration(p["eta_s"]) if p.get("eta_s") is not None else "",
+                _eta(p) if p.get("eta_s") is not None else "",
                 p.get("note", ""),
             )
         )

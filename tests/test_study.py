@@ -225,16 +225,21 @@ def test_report_marks_not_converged_cells_budgets_and_spread(tmp_path):
     assert "R_F for baseline, pos_vel over IDs [3, 4, 5] only (not converged: IDs [2])." in report
 
 
-def _fake_job(root, cell, steps, total=1000, age=5.0, phase="training", rate=50.0, log=()):
+def _fake_job(
+    root, cell, steps, total=1000, age=5.0, phase="training", rate=50.0, log=(), overrides=()
+):
+    """A job directory as a running (or stopped) job leaves it; `log` rows are (step,
+    eval_success, target_success) or (..., converged)."""
     from agents import train
 
     workdir = jobs.job_dir(root, cell, 0)
     os.makedirs(workdir)
-    train.resolve_run(workdir, env=cell, seed=0, preset="tiny", overrides=[f"total_steps={total}"])
+    overrides = [f"total_steps={total}", *overrides]
+    train.resolve_run(workdir, env=cell, seed=0, preset="tiny", overrides=overrides)
     if log:
         with open(os.path.join(workdir, "log.csv"), "w") as f:
-            f.write("step,eval_success,target_success\n")
-            f.writelines(f"{s},{e},{t}\n" for s, e, t in log)
+            f.write("step,eval_success,target_success,converged\n")
+            f.writelines(",".join(map(str, (list(r) + [0])[:4])) + "\n" for r in log)
     if phase is not None:
         files.write_json_atomic(
             os.path.join(workdir, jobs.PROGRESS_FILE),
@@ -247,6 +252,29 @@ def _fake_job(root, cell, steps, total=1000, age=5.0, phase="training", rate=50.
             ),
         )
     return workdir
+
+
+def test_eta_of_a_run_that_stops_after_convergence(tmp_path):
+    # Not converged yet: the time to the budget is only an upper bound, and says so.
+    stop = ["stop_after_converged=200"]
+    waiting = _fake_job(tmp_path, "baseline_pos_id2", 600, log=[(500, 0.9, 1.0)], overrides=stop)
+    p = status.job_progress(waiting)
+    assert p["eta_is_bound"] and p["eta_s"] == pytest.approx(8.0)
+    assert status.progress_line("j", p).endswith(
+        "ETA <= 0m08s (to the budget; a run stops soon after it converges)"
+    )
+    assert "<= 0m08s" in status.format_status(status.study_status(tmp_path))
+    # Converged at step 400: it stops at 400 + 200, i.e. in (600 - 550) / 50 s.
+    converged = _fake_job(
+        tmp_path,
+        "baseline_pos_id3",
+        550,
+        log=[(300, 1.0, 1.0, 0), (400, 1.0, 1.0, 1), (500, 1.0, 1.0, 1)],
+        overrides=stop,
+    )
+    p = status.job_progress(converged)
+    assert not p["eta_is_bound"] and p["eta_s"] == pytest.approx(1.0)
+    assert status.progress_line("j", p).endswith("ETA 0m01s")
 
 
 def test_job_progress_status_view_and_progress_lines(tmp_path, capsys):
