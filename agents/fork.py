@@ -2,12 +2,12 @@
 
 The study's levers are compared from one shared start: the 1e6 DEP-only warm-up steps of a
 `study`-preset run (~5 CPU-minutes) are the same whatever the learner does later, so a fork
-at step 1e6 with `--set mpo.hindsight_fraction=0.8` costs only the learning after it. A fork
+at step 1e6 with `--set mpo.hindsight_fraction=0.5` costs only the learning after it. A fork
 copies the checkpoint and the log rows up to its step and records a config.json whose
 settings are the source's with the changes applied (and `forked_from`); `python -m
 agents.train --workdir NEW` then trains it like any resumed run. The source is not touched.
 
-    python -m agents.fork --source W --step 1000000 --workdir W2 --set mpo.hindsight_fraction=0.8
+    python -m agents.fork --source W --step 1000000 --workdir W2 --set mpo.hindsight_fraction=0.5
 """
 
 import json
@@ -118,7 +118,7 @@ def _define_flags():
     flags.DEFINE_multi_string(
         "set",
         [],
-        "changed setting field=value, e.g. mpo.hindsight_fraction=0.8;"
+        "changed setting field=value, e.g. mpo.hindsight_fraction=0.5;"
         " fields: " + ", ".join(describe_fields(PRESETS["paper"])),
     )
 
