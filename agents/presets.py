@@ -30,10 +30,10 @@ PRESETS = {
     # is 1e7 steps: optimality_principles ID-5 agents converged at 4.1e6 and 4.4e6 steps, one
     # at 4.6e6 had not, and a hybrid ID-5 agent converged at 7.4e6 (session 8); converged runs
     # stop 3e5 steps after convergence, so only unconverged ones pay for the budget.
-    # Since session 10: 0.8 of each batch relabelled (was 0.5): on the optimality-principles
-    # ID-5 cell's seed 2 convergence came at 3.3e6 steps instead of 4.1e6, seed 1 (not
-    # converged by 1e7 at 0.5) had the training-episode success at 3.4e6 that 0.5 reached at
-    # 8e6; +3 % CPU per step.
+    # Since session 10: 0.8 of each batch relabelled (was 0.5), on paired seeds: the
+    # optimality-principles ID-5 cell's seeds 2 and 1 converged at 3.3e6 and 4.1e6 steps
+    # (at 0.5: 4.1e6, and not within 1e7), hybrid ID-5 seed 1 at 2.8e6 (4.8e6); +3.5 % per
+    # update round (benchmarks/hindsight_cost.py).
     "study": TrainConfig(
         mpo=MPOConfig(
             hidden_sizes=(128, 128),

@@ -13,6 +13,10 @@ if [ $# -lt 2 ]; then
   echo "usage: $0 CORE WORKDIR [agents.train args...] (CORE: a cpu index for taskset)" >&2
   exit 2
 fi
+# Its own process group, so that the pgid it records never names the caller's group.
+if [ "$(ps -o pgid= $$ | tr -d ' ')" != "$$" ]; then
+  exec setsid "$0" "$@"
+fi
 core=$1
 workdir=$2
 shift 2
