@@ -34,6 +34,11 @@ PRESETS = {
     # optimality-principles ID-5 cell's seeds 2 and 1 converged at 3.3e6 and 4.1e6 steps
     # (at 0.5: 4.1e6, and not within 1e7), hybrid ID-5 seed 1 at 2.8e6 (4.8e6); +3.5 % per
     # update round (benchmarks/hindsight_cost.py).
+    # Since session 11: 100 episodes per evaluation (was 20). At 20, two evaluations in a
+    # row >= 0.95 pass agents whose greedy success is far below it: 200 episodes of three
+    # optimality-principles ID-5 agents "converged" at 20 gave 0.83, 0.89 and 0.96. At 100 a
+    # 0.90 agent passes two in a row with p ~ 0.003; evaluations do not touch the training's
+    # random streams, so training is unchanged (~2.3 CPU-s per 100 greedy episodes).
     "study": TrainConfig(
         mpo=MPOConfig(
             hidden_sizes=(128, 128),
@@ -45,7 +50,7 @@ PRESETS = {
         ),
         total_steps=10_000_000,
         eval_every=100_000,
-        eval_episodes=20,
+        eval_episodes=100,
         checkpoint_every=100_000,
         target_distribution="joint",
         target_joint_margin_deg=10.0,

@@ -65,6 +65,29 @@ def test_same_seed_same_first_losses_other_seed_differs(tmp_path):
     assert a["critic_loss"] != c["critic_loss"]
 
 
+def test_evaluation_count_leaves_training_unchanged(tmp_path):
+    # The study preset's evaluation count was raised for the criterion's resolution; that is
+    # only sound if evaluations draw on no random stream the training uses.
+    def run(name, episodes):
+        workdir = str(tmp_path / name)
+        train_lib.train(
+            workdir,
+            env=ENV,
+            seed=5,
+            preset="tiny",
+            progress=False,
+            overrides=[f"eval_episodes={episodes}"],
+        )
+        return _rows(workdir), load_policy(workdir)
+
+    (few, policy_few), (many, policy_many) = run("few", 1), run("many", 6)
+    for a, b in zip(few, many):
+        for key in ("train_return", "train_length", "critic_loss", "actor_loss", "q_mean"):
+            assert a[key] == b[key], key
+    obs = np.random.default_rng(0).normal(size=(4, policy_few.obs_dim)).astype(np.float32)
+    np.testing.assert_array_equal(policy_few(obs), policy_many(obs))
+
+
 class _Killed(Exception):
     pass
 
