@@ -46,18 +46,15 @@ def test_short_run_writes_logs_checkpoint_and_policy(tmp_path):
     assert again["wall_s"] == summary["wall_s"]
 
 
+def _tiny_run(workdir, seed, overrides):
+    """Trains a tiny-preset run of ENV into `workdir`; returns its log rows."""
+    train_lib.train(workdir, env=ENV, seed=seed, preset="tiny", progress=False, overrides=overrides)
+    return _rows(workdir)
+
+
 def test_same_seed_same_first_losses_other_seed_differs(tmp_path):
     def first_row(name, seed):
-        workdir = str(tmp_path / name)
-        train_lib.train(
-            workdir,
-            env=ENV,
-            seed=seed,
-            preset="tiny",
-            progress=False,
-            overrides=["total_steps=500"],
-        )
-        return _rows(workdir)[0]
+        return _tiny_run(str(tmp_path / name), seed, ["total_steps=500"])[0]
 
     a, b, c = first_row("a", 3), first_row("b", 3), first_row("c", 4)
     for key in ("critic_loss", "actor_loss", "train_return", "q_mean"):
@@ -70,17 +67,10 @@ def test_evaluation_count_leaves_training_unchanged(tmp_path):
     # only sound if evaluations draw on no random stream the training uses.
     def run(name, episodes):
         workdir = str(tmp_path / name)
-        train_lib.train(
-            workdir,
-            env=ENV,
-            seed=5,
-            preset="tiny",
-            progress=False,
-            overrides=[f"eval_episodes={episodes}"],
-        )
-        return _rows(workdir), load_policy(workdir)
+        return _tiny_run(workdir, 5, [f"eval_episodes={episodes}"]), load_policy(workdir)
 
     (few, policy_few), (many, policy_many) = run("few", 1), run("many", 6)
+    assert len(few) == len(many) == 2
     for a, b in zip(few, many):
         for key in ("train_return", "train_length", "critic_loss", "actor_loss", "q_mean"):
             assert a[key] == b[key], key
