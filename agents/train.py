@@ -500,11 +500,20 @@ class TrainingRun:
         policy_lib.save_policy(os.path.join(self.workdir, "policy.npz"), trainer)
         self.saved = trainer.steps
 
-    def evaluate_and_log(self):
+    def evaluate_and_log(self, final=False):
+        """One log row: the training episodes since the last row and, once the learner has
+        updated (or at the `final` row), the greedy evaluations. Before the first update the
+        greedy policy is the initial actor, whose score says nothing of learning: the study
+        preset's 1e6-step warm-up would spend ~1 CPU-min on ten such evaluations, so its rows
+        carry the training columns only (their evaluation columns are empty)."""
         trainer, config, log = self.trainer, self.config, self.log
         episodes = trainer.drain_episodes()
-        evaluation = trainer.evaluate(config.eval_episodes)
-        on_target = trainer.evaluate(config.eval_episodes, fixed_target=True)  # None: no target
+        if trainer.updates == 0 and not final:
+            evaluation = dict.fromkeys(("return", "success", "length"))
+            on_target = None if not trainer.environment.has_fixed_target else dict(success=None)
+        else:
+            evaluation = trainer.evaluate(config.eval_episodes)
+            on_target = trainer.evaluate(config.eval_episodes, fixed_target=True)  # None: none
         timers = trainer.timers
         busy = max(sum(timers.values()), 1e-9)
         elapsed = time.perf_counter() - self.start
@@ -536,7 +545,7 @@ class TrainingRun:
                 )
             row["converged"] = int(self.converged is not None)
         log.write({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()})
-        if self.bar is not None:
+        if self.bar is not None and evaluation["return"] is not None:
             shown = dict(ret=f"{evaluation['return']:.1f}")
             if on_target is not None:
                 shown.update(
@@ -564,7 +573,7 @@ class TrainingRun:
         if self.bar is not None:
             self.bar.update(trainer.steps - before)
         if trainer.steps // config.eval_every > before // config.eval_every:
-            self.evaluate_and_log()
+            self.evaluate_and_log(final=trainer.steps >= config.total_steps)
         self.stopped_early = self.stop_early()
         if trainer.steps // config.checkpoint_every > before // config.checkpoint_every:
             self.save()
@@ -587,7 +596,7 @@ class TrainingRun:
         trainer, config, log = self.trainer, self.config, self.log
         try:
             if not (log.rows and int(float(log.rows[-1]["step"])) == trainer.steps):
-                self.evaluate_and_log()
+                self.evaluate_and_log(final=True)
             if self.saved != trainer.steps:  # the final step is saved once
                 self.save()
         finally:

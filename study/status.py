@@ -71,7 +71,8 @@ def job_progress(workdir, now=None) -> dict:
     rows = _log_rows(workdir)
     row = rows[-1] if rows else {}
     out["eval_step"] = int(float(row["step"])) if row.get("step") else None
-    out["eval_success"] = as_float(row.get("eval_success")) if row else None
+    # Empty in warm-up rows (no update yet, no evaluation: agents.train).
+    out["eval_success"] = as_float(row.get("eval_success")) if row.get("eval_success") else None
     out["target_success"] = (
         as_float(row.get("target_success")) if row.get("target_success") else None
     )
@@ -127,7 +128,7 @@ def progress_line(name, p: Mapping) -> str:
         text += f", step {p['steps']:,}"
         if p.get("total_steps"):
             text += f"/{p['total_steps']:,} ({100 * p['steps'] / p['total_steps']:.0f} %)"
-    if p.get("eval_step") is not None:
+    if p.get("eval_step") is not None and p.get("eval_success") is not None:
         text += f", greedy success {fmt_num(p.get('eval_success'))}"
         if p.get("target_success") is not None:
             text += f" (target {fmt_num(p['target_success'])})"
@@ -235,7 +236,7 @@ def format_status(rows: Sequence[Mapping]) -> str:
                 f"{p['cell']}/seed_{p['seed']}",
                 p["state"],
                 steps,
-                "" if p.get("eval_step") is None else fmt_num(p.get("eval_success")),
+                "" if p.get("eval_success") is None else fmt_num(p["eval_success"]),
                 "" if p.get("target_success") is None else fmt_num(p["target_success"]),
                 f"{p['steps_per_s']:.0f}" if p.get("steps_per_s") else "",
                 _eta(p) if p.get("eta_s") is not None else "",

@@ -277,6 +277,16 @@ def test_eta_of_a_run_that_stops_after_convergence(tmp_path):
     assert status.progress_line("j", p).endswith("ETA 0m01s")
 
 
+def test_progress_of_a_job_in_its_warm_up_names_no_greedy_score(tmp_path):
+    # Warm-up rows carry no evaluation (agents.train): empty, not a NaN score.
+    warm = _fake_job(tmp_path, "baseline_pos_id2", 600, log=[(500, "", "")])
+    p = status.job_progress(warm)
+    assert p["eval_success"] is None and p["target_success"] is None
+    assert "greedy" not in status.progress_line("j", p)
+    text = status.format_status(status.study_status(tmp_path))
+    assert "nan" not in text.lower()
+
+
 def test_job_progress_status_view_and_progress_lines(tmp_path, capsys):
     running = _fake_job(tmp_path, "baseline_pos_id2", 600, log=[(500, 0.45, 0.6)])
     _fake_job(tmp_path, "baseline_pos_id3", 300, age=3600.0)  # its process is gone

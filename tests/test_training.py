@@ -78,6 +78,38 @@ def test_evaluation_count_leaves_training_unchanged(tmp_path):
     np.testing.assert_array_equal(policy_few(obs), policy_many(obs))
 
 
+def test_warm_up_rows_are_not_evaluated_but_a_final_row_is(tmp_path):
+    # Before the first update the greedy policy is the initial actor: no evaluation is run.
+    rows = _tiny_run(
+        str(tmp_path / "warm"),
+        0,
+        ["total_steps=1500", "eval_every=500", "mpo.steps_before_batches=1000"],
+    )
+    warm, learned = (
+        [r for r in rows if r["updates"] == "0"],
+        [r for r in rows if r["updates"] != "0"],
+    )
+    assert [int(r["step"]) for r in warm] == [500] and len(learned) == 2
+    for row in warm:
+        assert row["train_return"] != "" and row["converged"] == "0"
+        assert row["eval_success"] == row["target_success"] == row["eval_return"] == ""
+    for row in learned:
+        assert row["eval_success"] != "" and row["target_success"] != ""
+    # A run that ends in its warm-up still reports a greedy score at its final row.
+    workdir = str(tmp_path / "short")
+    summary = train_lib.train(
+        workdir,
+        env=ENV,
+        preset="tiny",
+        progress=False,
+        overrides=["total_steps=1000", "eval_every=500", "mpo.steps_before_batches=5000"],
+    )
+    rows = _rows(workdir)
+    assert [r["updates"] for r in rows] == ["0", "0"]
+    assert rows[0]["eval_success"] == "" and rows[1]["eval_success"] != ""
+    assert summary["final_eval_success"] == float(rows[1]["eval_success"])
+
+
 class _Killed(Exception):
     pass
 
