@@ -39,9 +39,16 @@ PRESETS = {
     # optimality-principles ID-5 agents "converged" at 20 gave 0.83, 0.89 and 0.96. At 100 a
     # 0.90 agent passes two in a row with p ~ 0.003; evaluations do not touch the training's
     # random streams, so training is unchanged (~2.3 CPU-s per 100 greedy episodes).
+    # Since session 12: actor and critic learning rates 1e-3 (Tonic's 3e-4 before), on paired
+    # seeds of the two ID-5 cells (same seed, same warm-up): optimality-principles seeds 0
+    # and 1 converged at 3.1e6 and 3.9e6 steps (at 3e-4: 3.3e6 and 4.1e6 at 20 episodes),
+    # hybrid seed 0 at 2.9e6 at 100 episodes (at 3e-4: not by 3.7e6); the same CPU per step.
+    # The README cells: 1.4e6 and 1.8e6 steps (at 3e-4: 1.4e6 and 1.6e6), one seed each.
     "study": TrainConfig(
         mpo=MPOConfig(
             hidden_sizes=(128, 128),
+            actor_lr=1e-3,
+            critic_lr=1e-3,
             n_step=3,
             hindsight_fraction=0.8,
             batch_iterations=5,
