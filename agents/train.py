@@ -504,14 +504,15 @@ class TrainingRun:
         """One log row: the training episodes since the last row and, once the learner has
         updated (or at the `final` row), the greedy evaluations. Before the first update the
         greedy policy is the initial actor, whose score says nothing of learning: the study
-        preset's 1e6-step warm-up would spend ~1 CPU-min on ten such evaluations, so its rows
+        preset's 1e6-step warm-up spent ~1.6 CPU-min on ten such evaluations, so its rows
         carry the training columns only (their evaluation columns are empty)."""
         trainer, config, log = self.trainer, self.config, self.log
         episodes = trainer.drain_episodes()
-        if trainer.updates == 0 and not final:
-            evaluation = dict.fromkeys(("return", "success", "length"))
-            on_target = None if not trainer.environment.has_fixed_target else dict(success=None)
-        else:
+        # Only arm_suite cells have a fixed target, and only their episodes end in success.
+        has_target = trainer.environment.has_fixed_target
+        evaluated = trainer.updates > 0 or final
+        evaluation, on_target = dict.fromkeys(("return", "success", "length")), None
+        if evaluated:
             evaluation = trainer.evaluate(config.eval_episodes)
             on_target = trainer.evaluate(config.eval_episodes, fixed_target=True)  # None: none
         timers = trainer.timers
@@ -536,18 +537,18 @@ class TrainingRun:
         if episodes:
             returns, successes, lengths = (np.array(x, float) for x in zip(*episodes))
             row.update(train_return=returns.mean(), train_length=lengths.mean())
-            if on_target is not None:  # only arm_suite's episodes end in success
+            if has_target:
                 row["train_success"] = successes.mean()
-        if on_target is not None:  # convergence needs the fixed target (arm_suite only)
+        if has_target:  # convergence needs the fixed target
             if self.converged is None:  # the first converged row stays the converged row
                 self.converged = convergence(
                     log.rows + [row], config.converge_success, config.converge_consecutive
                 )
             row["converged"] = int(self.converged is not None)
         log.write({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()})
-        if self.bar is not None and evaluation["return"] is not None:
+        if self.bar is not None and evaluated:
             shown = dict(ret=f"{evaluation['return']:.1f}")
-            if on_target is not None:
+            if has_target:
                 shown.update(
                     eval_success=f"{evaluation['success']:.2f}",
                     target=f"{on_target['success']:.2f}",
