@@ -44,8 +44,9 @@ PRESETS = {
     # and 1 converged at 3.1e6 and 3.9e6 steps (at 3e-4: 3.3e6 and 4.1e6 at 20 episodes),
     # hybrid seed 0 at 2.9e6 at 100 episodes (at 3e-4: not by 3.7e6); the same CPU per step.
     # The README cells: 1.4e6 and 1.8e6 steps (at 3e-4: 1.4e6 and 1.6e6), one seed each.
-    # Against it: hybrid seed 1 had not converged by 3.6e6 (at 3e-4: 2.8e6); thin, mixed
-    # evidence (BUILD_NOTES.md, session 12).
+    # Session 13: optimality-principles seed 2 at 3.0e6 (at 3e-4: 3.3e6), hybrid seed 2 at
+    # 2.8e6 (at 3e-4: not by then); against it, hybrid seed 1 at 4.3e6 (at 3e-4: 2.8e6).
+    # Five of six ID-5 pairs favour 1e-3 (BUILD_NOTES.md, sessions 12-13).
     "study": TrainConfig(
         mpo=MPOConfig(
             hidden_sizes=(128, 128),
