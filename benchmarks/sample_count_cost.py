@@ -38,17 +38,17 @@ def main():
     parser.add_argument("--obs-dim", type=int, default=48)  # arm_suite.POLICY_SIZE
     parser.add_argument("--act-dim", type=int, default=6)
     args = parser.parse_args()
-    try:
-        counts = [int(n) for n in args.samples.split(",")]
-    except ValueError:
-        parser.error(f"--samples must be integers >= 1 separated by commas, got {args.samples!r}")
-    if not counts or min(counts) < 1:
-        parser.error(f"--samples must be integers >= 1 separated by commas, got {args.samples!r}")
     base = get_preset(args.preset).mpo
+    try:  # MPOConfig checks each count (a positive integer) and says so
+        configs = {
+            int(n): dataclasses.replace(base, num_samples=int(n)) for n in args.samples.split(",")
+        }
+    except ValueError as error:
+        parser.error(f"--samples must be integers >= 1 separated by commas ({error})")
+    counts = list(configs)
     rates = {n: [] for n in counts}
     for _ in range(args.repeats):
-        for n in counts:
-            config = dataclasses.replace(base, num_samples=n)
+        for n, config in configs.items():
             _, per_cpu_s = measure_updates_per_second(
                 args.obs_dim, args.act_dim, config, args.rounds
             )
