@@ -152,3 +152,34 @@ def test_extension_refuses_other_changes_and_shorter_budgets(tmp_path):
         with pytest.raises(ValueError, match="already holds a run with different settings"):
             train_lib.train(workdir, overrides=bad, progress=False)
     assert [int(r["step"]) for r in _rows(workdir)] == [500]
+
+
+def _write_log(workdir, rows):
+    os.makedirs(workdir)
+    with open(os.path.join(workdir, "log.csv"), "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+def test_compare_runs_reads_cpu_rate_and_convergence_per_run(tmp_path, capsys):
+    compare = _benchmark("compare_runs")
+    # Warm-up rows (cheap) then learning rows at 120 CPU-s per 100k steps.
+    cpu = {1_000_000: 200.0, 1_100_000: 320.0, 1_200_000: 440.0, 1_300_000: 560.0}
+    a = [
+        dict(_row(s, 1.0 if s >= 1_200_000 else 0.5, 1.0), cpu_s=str(c), train_success="0.5")
+        for s, c in cpu.items()
+    ]
+    b = [dict(_row(s, 0.5, 1.0), cpu_s=str(c), train_success="0.4") for s, c in cpu.items()]
+    _write_log(str(tmp_path / "a"), a)
+    _write_log(str(tmp_path / "b"), b)
+    rows, _ = compare.load(str(tmp_path / "a"))
+    assert compare.cpu_per_100k(rows, 1_100_000) == pytest.approx(120.0)
+    assert compare.cpu_per_100k(rows, 1_300_000) is None  # one learning row: no rate
+    compare.main([str(tmp_path / "a"), str(tmp_path / "b")])
+    out = capsys.readouterr().out
+    assert "[0] converged at step 1300000, 9.3 CPU-min" in out
+    assert "[1] not converged by step 1300000" in out
+    with pytest.raises(SystemExit):
+        compare.main([str(tmp_path / "a"), str(tmp_path / "b"), "--columns", "nope"])
+    assert "valid: step" in capsys.readouterr().err
