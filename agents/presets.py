@@ -47,6 +47,13 @@ PRESETS = {
     # Session 13: optimality-principles seed 2 at 3.0e6 (at 3e-4: 3.3e6), hybrid seed 2 at
     # 2.8e6 (at 3e-4: not by then); against it, hybrid seed 1 at 4.3e6 (at 3e-4: 2.8e6).
     # Five of six ID-5 pairs favour 1e-3 (BUILD_NOTES.md, sessions 12-13).
+    # Since session 14: 10 action samples per state (Tonic's 20 before) and a stop 8e5 steps
+    # after convergence (3e5 before). Ten samples cost 0.65-0.69x the CPU per learning step
+    # and the ID-5 cells converged at 2.8-3.6e6 steps on three seeds each (medians 26.4 and
+    # 36.1 CPU-min, against 50.4 and 56.1 at 20). At 3e5 past convergence their hand speed
+    # was less bell-shaped (v_bell 0.87-0.95 against 0.94-0.97 at 20 samples); 5e5 steps
+    # more closed most of it, at 10 samples as at 20 (hybrid seed 1: 0.913 -> 0.959 and
+    # 0.959; OP seed 2: 0.922 -> 0.953 and 0.968), hence the longer margin.
     "study": TrainConfig(
         mpo=MPOConfig(
             hidden_sizes=(128, 128),
@@ -54,6 +61,7 @@ PRESETS = {
             critic_lr=1e-3,
             n_step=3,
             hindsight_fraction=0.8,
+            num_samples=10,
             batch_iterations=5,
             steps_before_batches=1_000_000,
             replay_size=1_000_000,
@@ -65,7 +73,7 @@ PRESETS = {
         target_distribution="joint",
         target_joint_margin_deg=10.0,
         greedy_action="executed_mean",
-        stop_after_converged=300_000,
+        stop_after_converged=800_000,
     ),
     # Seconds, for tests: tiny networks, tiny budget.
     "tiny": TrainConfig(
