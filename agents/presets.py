@@ -3,8 +3,6 @@
 The former `quick` preset (10k DEP-only steps, 300k steps) is retired: it left every cell but
 the easiest unlearned."""
 
-import dataclasses
-
 from agents.config import TrainConfig
 from agents.mpo.config import MPOConfig
 from agents.dep import DEPConfig

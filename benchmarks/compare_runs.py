@@ -98,8 +98,10 @@ def main(argv=None):
         if row is None:
             print(f"[{i}] not converged by step {max(rows)}; {rate_text}")
         else:
-            minutes = _float(row.get("cpu_s")) / 60
-            print(f"[{i}] converged at step {row['step']}, {minutes:.1f} CPU-min; {rate_text}")
+            # Logs written before cpu_s was recorded have the column empty.
+            cpu_s = _float(row.get("cpu_s"))
+            cost = f"{cpu_s / 60:.1f} CPU-min" if cpu_s is not None else "CPU time not logged"
+            print(f"[{i}] converged at step {row['step']}, {cost}; {rate_text}")
 
 
 if __name__ == "__main__":

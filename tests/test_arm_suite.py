@@ -2,7 +2,6 @@
 
 import os
 
-import dm_env
 from dm_env import test_utils
 import mujoco
 import numpy as np

@@ -183,3 +183,10 @@ def test_compare_runs_reads_cpu_rate_and_convergence_per_run(tmp_path, capsys):
     with pytest.raises(SystemExit):
         compare.main([str(tmp_path / "a"), str(tmp_path / "b"), "--columns", "nope"])
     assert "valid: step" in capsys.readouterr().err
+    # A converged run whose log has no CPU time still gets its convergence step.
+    for r in a:
+        r["cpu_s"] = ""
+    _write_log(str(tmp_path / "a2"), a)
+    compare.main([str(tmp_path / "a2"), str(tmp_path / "b")])
+    out = capsys.readouterr().out
+    assert "[0] converged at step 1300000, CPU time not logged; no learning rows" in out
