@@ -48,6 +48,11 @@ class TrainConfig:
     # If > 0, stop this many steps after convergence instead of at total_steps (off: the
     # paper's fixed budget stays the default).
     stop_after_converged: int = 0
+    # If > 0, also keep the policy every this many steps as snapshots/policy_<step>.npz
+    # (agents.policy.SNAPSHOT_DIR; ~60 KB each at the study preset's networks), so an agent can
+    # be evaluated at any earlier training length without retraining (how the metrics drift
+    # with training length, and the stop that a fixed-budget rule would have made).
+    snapshot_every: int = 0
 
     def __post_init__(self):
         # Every field is checked here, with its valid range in the message: a bad value fails
@@ -65,10 +70,11 @@ class TrainConfig:
             ("keep_checkpoints", 1, None),
             ("converge_consecutive", 1, None),
             ("stop_after_converged", 0, None),
+            ("snapshot_every", 0, MAX_STEPS),
         ):
             value = getattr(self, name)
             if not (_is_int(value) and value >= low and (high is None or value <= high)):
-                if name == "stop_after_converged":
+                if name in ("stop_after_converged", "snapshot_every"):
                     what = "an integer >= 0 (steps; 0 = off)"
                 elif name == "converge_consecutive":
                     what = "an integer >= 1"

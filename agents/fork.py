@@ -81,7 +81,12 @@ def fork(source, destination, step=None, overrides=()):
                 preset=preset,
                 overrides=list(saved_overrides) + list(overrides),
                 config=new_config.to_dict(),
-                forked_from=dict(workdir=os.path.abspath(source), step=step),
+                # Relative to the fork: the pair travels together (a machine's absolute
+                # path would not).
+                forked_from=dict(
+                    workdir=os.path.relpath(os.path.abspath(source), os.path.abspath(destination)),
+                    step=step,
+                ),
             ),
         )
         files.fsync_dir(tmp)

@@ -12,6 +12,25 @@ from agents.environments import ActionMap
 from agents.mpo import acting
 
 POLICY_FILE = "policy.npz"
+SNAPSHOT_DIR = "snapshots"  # policies kept along the run (TrainConfig.snapshot_every)
+
+
+def snapshot_path(workdir, step):
+    """Where the policy of training step `step` (env steps) is kept."""
+    return os.path.join(os.fspath(workdir), SNAPSHOT_DIR, f"policy_{int(step):010d}.npz")
+
+
+def snapshot_steps(workdir):
+    """The training steps (env steps, ascending) whose policies `workdir` keeps as snapshots."""
+    folder = os.path.join(os.fspath(workdir), SNAPSHOT_DIR)
+    if not os.path.isdir(folder):
+        return []
+    steps = []
+    for name in os.listdir(folder):
+        stem = name[len("policy_") : -len(".npz")]
+        if name.startswith("policy_") and name.endswith(".npz") and stem.isdigit():
+            steps.append(int(stem))
+    return sorted(steps)
 
 
 def save_policy(path, trainer):
@@ -92,14 +111,28 @@ class LoadedPolicy:
         return self.action_map(acting.sample(mean, std, rng))
 
 
-def load_policy(workdir, greedy_action=None):
-    """The latest saved policy of the run in `workdir` (see `agents.train`). Its deterministic
-    action is the run's `greedy_action` (runs that predate the setting: 'mean'), or
-    `greedy_action` if given."""
+def load_policy(workdir, greedy_action=None, step=None):
+    """The latest saved policy of the run in `workdir` (see `agents.train`), or with `step`
+    the snapshot kept at that training step (env steps; `snapshot_steps` lists them). Its
+    deterministic action is the run's `greedy_action` (runs that predate the setting: 'mean'),
+    or `greedy_action` if given."""
     if greedy_action is not None:  # checked here: inside the try below it would read as corruption
         acting.check_greedy_action(greedy_action)
-    path = os.path.join(workdir, POLICY_FILE)
     config_path = os.path.join(workdir, "config.json")
+    if step is None:
+        path = os.path.join(workdir, POLICY_FILE)
+    else:
+        path = snapshot_path(workdir, step)
+        if not os.path.exists(path):
+            kept = snapshot_steps(workdir)
+            raise FileNotFoundError(
+                f"{workdir} keeps no policy snapshot of step {step}; kept steps: "
+                + (
+                    ", ".join(map(str, kept))
+                    if kept
+                    else "none (train with --set snapshot_every=N)"
+                )
+            )
     if not os.path.exists(path) or not os.path.exists(config_path):
         raise FileNotFoundError(
             f"{workdir} holds no trained policy ({POLICY_FILE} and "

@@ -500,6 +500,15 @@ class TrainingRun:
         policy_lib.save_policy(os.path.join(self.workdir, "policy.npz"), trainer)
         self.saved = trainer.steps
 
+    def snapshot(self):
+        """Keeps the current policy as snapshots/policy_<step>.npz (config.snapshot_every). A
+        kill before the next checkpoint redoes the steps and rewrites the same file."""
+        if self.before_save is not None and self.saved != self.trainer.steps:
+            self.before_save()
+        path = policy_lib.snapshot_path(self.workdir, self.trainer.steps)
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+        policy_lib.save_policy(path, self.trainer)
+
     def evaluate_and_log(self, final=False):
         """One log row: the training episodes since the last row and, once the learner has
         updated (or at the `final` row), the greedy evaluations. Before the first update the
@@ -578,6 +587,9 @@ class TrainingRun:
         self.stopped_early = self.stop_early()
         if trainer.steps // config.checkpoint_every > before // config.checkpoint_every:
             self.save()
+        every = config.snapshot_every
+        if every and trainer.steps // every > before // every:
+            self.snapshot()
         if self.on_iteration is not None:
             self.on_iteration(trainer)
 

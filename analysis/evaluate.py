@@ -38,7 +38,7 @@ import json
 import math
 import os
 import warnings
-from typing import Dict, List, Sequence, Tuple
+from typing import Dict, List, Optional, Sequence, Tuple
 
 # MUJOCO_GL must be set before dm_control is first imported (arm_suite imports it).
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -55,6 +55,10 @@ __all__ = [
     "EvaluationWarning",
     "evaluate_workdir",
     "evaluate_rollouts",
+    "evaluation_dir",
+    "load_profiles",
+    "write_profiles",
+    "PROFILES_FILE",
     "load_metrics",
     "main",
     "EVALUATION_DIR",
@@ -68,11 +72,61 @@ NUMERIC_KEYS = (
     "v_bell_margin",
     "u_triphasic",
     "u_triphasic_pairs",
+    "u_triphasic_slopes",
+    "u_triphasic_rollout_fraction",
+    "v_bell_misfit_left",
+    "v_bell_misfit_right",
+    "v_skewness",
+    "hand_speed_peak_mean",
+    "hand_speed_peak_max",
+    "hand_acceleration_peak_mean",
+    "hand_acceleration_peak_max",
     "movement_time",
     "movement_time_std",
     "success_rate",
 )
 """Top-level metrics.json keys that are numbers; `load_metrics` turns their nulls into NaN."""
+
+
+PROFILES_FILE = "profiles.npz"
+"""The evaluation's mean rollout in normalised time and its movement times (~10 KB): what the
+study's composite figures draw, small enough to ship with a results folder (rollouts.npz is
+not)."""
+
+
+def write_profiles(path, arrays, rollouts):
+    """profiles.npz: mean_hand_position (P, 3) m, mean_speed (P,) m/s, mean_activation (P, 6)
+    in arm_suite.MUSCLES order, over the kept rollouts; movement_time (K,) s of each successful
+    rollout."""
+    success = np.asarray(rollouts.success, bool)
+    data = dict(
+        mean_hand_position=np.asarray(arrays["mean_hand_position"], np.float32),
+        mean_speed=np.asarray(arrays["mean_speed"], np.float32),
+        mean_activation=np.asarray(arrays["mean_activation"], np.float32),
+        movement_time=np.asarray(rollouts.movement_time, np.float32)[success],
+    )
+    tmp = path + ".tmp.npz"
+    np.savez_compressed(tmp, **data)
+    os.replace(tmp, path)
+
+
+def load_profiles(workdir_or_dir) -> Optional[Dict[str, np.ndarray]]:
+    """A run's evaluation/profiles.npz (or that file in the folder given) as arrays; None when
+    absent or unreadable."""
+    path = os.path.join(workdir_or_dir, PROFILES_FILE)
+    if not os.path.exists(path):
+        path = os.path.join(workdir_or_dir, EVALUATION_DIR, PROFILES_FILE)
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            return {k: data[k] for k in data.files}
+    except (OSError, ValueError, EOFError):
+        return None
+
+
+def evaluation_dir(policy_step=None):
+    """The folder (relative to a run's workdir) an evaluation writes by default: `evaluation`
+    for the latest policy, `evaluation_policy_<step>` for a snapshot."""
+    return EVALUATION_DIR if policy_step is None else f"{EVALUATION_DIR}_policy_{int(policy_step)}"
 
 
 def _strict_json(value):
@@ -110,6 +164,69 @@ def _identical(signals: Sequence[np.ndarray]) -> bool:
     return all(
         s.shape == first.shape and np.allclose(s, first, rtol=0.0, atol=IDENTICAL_ATOL)
         for s in signals[1:]
+    )
+
+
+def _profile_shape(mean_speed, fit, num_points) -> Dict:
+    """The mean speed profile's shape beyond v_bell: RMS misfit (m/s) of the fitted Gaussian
+    before and after its peak inside the fitted window (NaN when the fit is invalid), and the
+    skewness of the profile read as a distribution over normalised time (> 0: the peak comes
+    early and the tail is long)."""
+    left = right = float("nan")
+    if fit.valid:
+        t = fit.window_time
+        residual = mean_speed[fit.onset : fit.offset + 1] - fit.evaluate(t)
+        before, after = residual[t < fit.mu], residual[t >= fit.mu]
+        if before.size:
+            left = float(np.sqrt(np.mean(before**2)))
+        if after.size:
+            right = float(np.sqrt(np.mean(after**2)))
+    t = np.linspace(0.0, 1.0, num_points)
+    weight = np.clip(np.asarray(mean_speed, float), 0.0, None)
+    skew = float("nan")
+    if np.all(np.isfinite(weight)) and weight.sum() > 0:
+        centre = np.sum(t * weight) / weight.sum()
+        var = np.sum((t - centre) ** 2 * weight) / weight.sum()
+        if var > 0:
+            skew = float(np.sum((t - centre) ** 3 * weight) / weight.sum() / var**1.5)
+    return dict(v_bell_misfit_left=left, v_bell_misfit_right=right, v_skewness=skew)
+
+
+def _third_phase(pattern, num_points) -> float:
+    """Duration of a triphasic pair's third phase as a fraction of the movement (normalised
+    time): from its take-over to the next change, or to the movement's end."""
+    changes = pattern.change_indices
+    end = changes[2] if len(changes) > 2 else num_points - 1
+    return float((end - changes[1]) / (num_points - 1))
+
+
+def _peaks(rollouts, keep) -> Dict:
+    """The hand's peak speed (m/s) and acceleration (m/s^2, 10 ms finite differences of the
+    velocity, as the task's requirements read it) of each kept rollout: mean and maximum."""
+    speeds, accels = [], []
+    for i in np.flatnonzero(keep):
+        speeds.append(float(np.max(rollouts.speed[i])))
+        v = np.asarray(rollouts.hand_velocity[i], float)
+        if len(v) > 1:
+            accels.append(float(np.max(np.linalg.norm(np.diff(v, axis=0), axis=1)) / rollouts.dt))
+    out = {}
+    for name, values in (("hand_speed_peak", speeds), ("hand_acceleration_peak", accels)):
+        out[f"{name}_mean"] = float(np.mean(values)) if values else float("nan")
+        out[f"{name}_max"] = float(np.max(values)) if values else float("nan")
+    return out
+
+
+def _triphasic_per_rollout(activations) -> Dict:
+    """The burst reading of u_triphasic on each rollout's own (time-normalised) activations
+    (N, P, 6): the fraction of rollouts scoring 1 ('score') and, per pair, the fraction in
+    which that pair is triphasic ('pairs').  Identical rollouts are read once."""
+    distinct = activations[:1] if _identical(list(activations)) else activations
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # a flat rollout's degenerate pair reads as not triphasic
+        readings = [metrics.triphasic_pairs(a, arm_suite.MUSCLES) for a in distinct]
+    return dict(
+        score=float(np.mean([metrics.triphasic_score(r) for r in readings])),
+        pairs={k: float(np.mean([r[k] for r in readings])) for k in readings[0]},
     )
 
 
@@ -197,6 +314,18 @@ def evaluate_rollouts(
         u_triphasic, n_pairs = float("nan"), float("nan")
     else:
         u_triphasic, n_pairs = metrics.triphasic_score(pairs), int(sum(pairs.values()))
+    # Two other readings of the same activations, for the protocol's checks: the paper's
+    # literal slope reading on the mean, and the burst reading on each kept rollout (a mean
+    # over rollouts that vary in timing can blur a third burst that every rollout has).
+    slopes = metrics.pair_patterns(mean_act, arm_suite.MUSCLES, method="slopes")
+    slope_pairs = {k: bool(p.triphasic) for k, p in slopes.items()}
+    per_rollout = _triphasic_per_rollout(normalised[keep][:, :, 4:10]) if kept else {}
+
+    shape = _profile_shape(mean_speed, fit, num_points)
+    third = {
+        k: _third_phase(p, num_points) if p.triphasic else float("nan") for k, p in patterns.items()
+    }
+    peaks = _peaks(rollouts, keep)
 
     success = np.asarray(rollouts.success, bool)
     times = np.asarray(rollouts.movement_time, float)[success]
@@ -239,6 +368,13 @@ def evaluate_rollouts(
         u_triphasic_phases=phases,
         u_triphasic_sequence=labels,
         u_triphasic_method="bursts",
+        u_triphasic_slopes=(metrics.triphasic_score(slope_pairs) if kept else float("nan")),
+        u_triphasic_slopes_per_pair=slope_pairs,
+        u_triphasic_rollout_fraction=per_rollout.get("score", float("nan")),
+        u_triphasic_rollout_fraction_per_pair=per_rollout.get("pairs", {}),
+        u_triphasic_third_phase=third,
+        **shape,
+        **peaks,
         movement_time=mt,
         movement_time_std=mt_std,
         success_rate=float(success.mean()),
@@ -368,6 +504,8 @@ def evaluate_workdir(
     num_points: int = 100,
     video: bool = True,
     progress: bool = True,
+    policy_step=None,
+    out_dir=None,
 ) -> Dict:
     """Evaluates the policy saved in `workdir` and writes `<workdir>/evaluation/`.
 
@@ -383,6 +521,11 @@ def evaluate_workdir(
       num_points: points of normalised time.
       video: also render rollout 0 to rollout.gif (~13 s of software rendering).
       progress: tqdm bar over rollouts.
+      policy_step: evaluate the policy snapshot kept at this training step (env steps;
+        `agents.policy.snapshot_steps`) instead of the latest policy; written by default to
+        `<workdir>/evaluation_policy_<step>/`.
+      out_dir: the folder to write, relative to `workdir` (default `evaluation`, or the
+        snapshot's folder), e.g. to keep a sampled evaluation beside the deterministic one.
 
     Returns:
       The metrics dict written to metrics.json, with NaN (not None) for undefined values: env,
@@ -397,10 +540,10 @@ def evaluate_workdir(
     """
     import agents  # deferred: the policy loader pulls in the agent package
 
-    policy = agents.load_policy(workdir, greedy_action=greedy_action)
+    policy = agents.load_policy(workdir, greedy_action=greedy_action, step=policy_step)
     env_name = policy.env_name
     cell = arm_suite.parse_name(env_name)
-    out_dir = os.path.join(os.fspath(workdir), EVALUATION_DIR)
+    out_dir = os.path.join(os.fspath(workdir), out_dir or evaluation_dir(policy_step))
     os.makedirs(out_dir, exist_ok=True)
 
     with warnings.catch_warnings(record=True) as caught:
@@ -431,6 +574,8 @@ def evaluate_workdir(
 
     files = {"rollouts": os.path.join(out_dir, "rollouts.npz")}
     rollouts.save(files["rollouts"])
+    files["profiles"] = os.path.join(out_dir, PROFILES_FILE)
+    write_profiles(files["profiles"], arrays, rollouts)
     title = env_name
     files.update(_write_figures(out_dir, rollouts, arrays, cell, results, title))
     if video:
@@ -447,8 +592,10 @@ def evaluate_workdir(
     record = dict(
         env=env_name,
         **cell,
-        workdir=os.path.abspath(os.fspath(workdir)),
+        # The run's folder name only: a machine's absolute path would not travel with the files.
+        workdir=os.path.basename(os.path.normpath(os.path.abspath(os.fspath(workdir)))),
         policy_steps=int(policy.steps),
+        policy_snapshot=policy_step is not None,
         train_seed=policy.seed,
         **results,
         warnings=messages,
@@ -500,6 +647,20 @@ def _define_flags():
         (flags.DEFINE_bool, "progress", True, "show a progress bar"),
         (flags.DEFINE_float, "outlier_factor", 1.5, "Tukey fence width in IQRs"),
         (flags.DEFINE_integer, "points", 100, "points of normalised time"),
+        (
+            flags.DEFINE_integer,
+            "policy_step",
+            None,
+            "evaluate the policy snapshot of this training step (runs trained with "
+            "--set snapshot_every=N) instead of the latest policy",
+        ),
+        (
+            flags.DEFINE_string,
+            "out",
+            None,
+            "output folder relative to --workdir (default: evaluation, or "
+            "evaluation_policy_<step> for a snapshot)",
+        ),
     )
     for define, name, default, help_text in definitions:
         if name not in flags.FLAGS:
@@ -529,8 +690,10 @@ def main(argv=None):
             video=FLAGS.video,
             progress=FLAGS.progress,
             greedy_action=FLAGS.greedy_action,
+            policy_step=FLAGS.policy_step,
+            out_dir=FLAGS.out,
         )
-        out_dir = os.path.join(workdir, EVALUATION_DIR)
+        out_dir = os.path.join(workdir, FLAGS.out or evaluation_dir(FLAGS.policy_step))
         print(
             f"wrote {out_dir}/: "
             + ", ".join(sorted(os.path.basename(p) for p in record["files"].values()))

@@ -1,5 +1,6 @@
 """The study's report: per-cell aggregates over seeds, results.csv, the Fitts figures and
-report.md (with Table I, the seed spread, the paper's findings and each agent's budget).
+report.md (with Table I, the seed spread, the paper's claims judged with their uncertainty,
+Table I's rankings and each agent's budget).
 
 Input: the finished jobs' result dicts (study.jobs.load_result: the training summary's fields,
 `metrics` = the evaluation's metrics.json).  Nothing here schedules or runs anything.
@@ -85,7 +86,7 @@ def converged(result) -> Optional[bool]:
 
 
 def counts(result) -> bool:
-    """Whether an agent enters Table I and the findings: it learned (evaluation success >=
+    """Whether an agent enters Table I and the claims: it learned (evaluation success >=
     LEARNED_SUCCESS) and its training did not end unconverged."""
     return learned(result) is not False and converged(result) is not False
 
@@ -279,6 +280,74 @@ def _budget(r) -> str:
     return text
 
 
+def claims_section(results: Sequence[Mapping]) -> List[str]:
+    """Markdown lines: every claim of the paper (analysis.claims) judged on `results` (the
+    agents that count) beside its verdict on the paper's own Table I, then Table I's rankings
+    compared, then the paper's tolerance rule applied to our pos agents."""
+    from analysis import claims as claims_lib
+
+    ours = claims_lib.judge_all(claims_lib.from_results(results))
+    theirs = {v.claim.id: v for v in claims_lib.judge_all(claims_lib.from_paper_table())}
+    tally = {}
+    for v in ours:
+        tally[v.status] = tally.get(v.status, 0) + 1
+    md = [
+        "Each claim as the paper states it, our reading of it, and its verdict on our agents: "
+        "*holds* / *fails* when it holds in >= 95 % / <= 5 % of replicate studies drawn from "
+        "the seed spread of each cell (support: that fraction), *undecided* otherwise, *not "
+        "run* without the cells it needs; counting claims (whether such agents exist) are "
+        "judged on the agents' own readings. Beside it, the verdict of the same reading on "
+        "the paper's own Table I. " + ", ".join(f"{n} {k}" for k, n in sorted(tally.items())) + ".",
+        "",
+    ]
+    for v in ours:
+        paper_v = theirs[v.claim.id]
+        behind = f"{v.cells} cells, {v.seeds} agents" if v.status != "not run" else ""
+        support = "" if v.support is None else f", support {v.support:.2f}"
+        md += [
+            f"- **{v.claim.id} {v.status}**"
+            + (f" ({behind}{support})" if behind else "")
+            + f' - *"{v.claim.quote}"*  ',
+            f"  Reading: {v.claim.reading}. Evidence: {v.evidence}."
+            + (f" Would need {v.seeds_needed} seeds per cell." if v.seeds_needed else "")
+            + f" On the paper's Table I: **{paper_v.status}**"
+            + (f" ({paper_v.evidence})." if paper_v.status == "fails" else "."),
+        ]
+    md += ["", "### Table I's rankings, ours beside the paper's", ""]
+    ranks = claims_lib.compare_rankings(
+        claims_lib.rankings(claims_lib.from_results(results)),
+        claims_lib.rankings(claims_lib.from_paper_table()),
+    )
+    for kind, title in (
+        ("best_requirement", "best requirement per metric, model and ID (the paper's green)"),
+        ("best_id", "best ID per metric, model and requirement (the paper's bold)"),
+    ):
+        agree, compared, differ = ranks[kind]
+        md.append(
+            f"- {title}: ours agree with the paper's in {agree} of {compared} comparable "
+            "rankings (ties count as agreement when they share an option)"
+            + (": differ in " + "; ".join(differ) if differ else "")
+            + "."
+        )
+    tol = claims_lib.tolerances(results)
+    md += ["", "### The velocity and acceleration tolerances, re-derived", ""]
+    if tol is None:
+        md.append(
+            "The paper sets v_tol and a_tol to 10 % of the largest hand speed and acceleration "
+            "of the pos agents; no pos agent with peak readings has been evaluated yet."
+        )
+    else:
+        md.append(
+            f"The paper sets them to 10 % of the largest values its pos agents reach. Ours "
+            f"({tol['agents']} pos agents): peak hand speed {tol['peak_speed']:.2f} m/s, peak "
+            f"acceleration {tol['peak_acceleration']:.1f} m/s^2, so 10 % is "
+            f"{tol['v_tol']:.2f} m/s and {tol['a_tol']:.1f} m/s^2, against the "
+            f"{arm_suite.VELOCITY_TOLERANCE} m/s and {arm_suite.ACCELERATION_TOLERANCE} m/s^2 "
+            "the tasks use."
+        )
+    return md + [""]
+
+
 def write_report(study_dir, results, failures, log: Callable[[str], None] = print) -> str:
     """report.md (+ report.csv, table.md, results.csv, figures/); returns report.md's path.
     `log` gets the warnings of figures that could not be drawn."""
@@ -302,7 +371,7 @@ def write_report(study_dir, results, failures, log: Callable[[str], None] = prin
     md = [
         "# Arm-reaching study report",
         "",
-        f"Study directory `{study_dir}`; preset `{settings.get('preset')}`, overrides "
+        f"Study directory `{os.path.basename(study_dir)}`; preset `{settings.get('preset')}`, overrides "
         f"`{settings.get('overrides')}`, {settings.get('rollouts')} evaluation rollouts per "
         f"agent. {len(results)} finished job(s) over {len(cells)} cell(s), {len(failures)} "
         f"failed in the latest run. Written {time.strftime('%Y-%m-%d %H:%M:%S')}."
@@ -379,9 +448,10 @@ def write_report(study_dir, results, failures, log: Callable[[str], None] = prin
         if rows
         else "(none finished)",
         "",
-        "## The paper's findings, checked on our cells",
+        "## The paper's claims, checked on our agents",
         "",
     ]
+    counted = [r for r in results if counts(r)]
     if left_out:
         # An agent that never reaches the target has paths and profiles, but not of a reach.
         md += [
@@ -391,12 +461,7 @@ def write_report(study_dir, results, failures, log: Callable[[str], None] = prin
             + ".",
             "",
         ]
-    learned_cells = aggregate([r for r in results if counts(r)])
-    from analysis.findings import findings  # deferred: findings uses this module's formats
-
-    for item in findings(learned_cells):
-        md += [f"- **{item['status']}** {item['claim']}.  ", f"  {item['evidence']}."]
-    md += [""]
+    md += claims_section(counted)
     if fitts:
         md += ["## Movement time vs ID", ""] + [f"![{p}]({p})" for p in fitts] + [""]
 

@@ -209,7 +209,7 @@ def _r_f(cells: Mapping[Tuple[str, str, int], Mapping], model: str, requirement:
 
 
 def r_f_values(results: Sequence[Mapping]) -> Dict[Tuple[str, str], float]:
-    """R_F per (model, requirement) of per-cell results, as Table I shows it (the findings
+    """R_F per (model, requirement) of per-cell results, as Table I shows it (the claims
     judge these same values): only groups with at least ``MIN_IDS_FOR_RF`` IDs of finite
     movement time among the cells that count; NaN where the movement time is constant."""
     cells = _index_results(results)

@@ -20,6 +20,7 @@ import numpy as np  # noqa: E402
 from arm_suite.arm import Arm, ArmObservables, MUSCLES, JOINTS
 from arm_suite.environment import Environment
 from arm_suite.reach import (
+    ACCELERATION_TOLERANCE,
     EVALUATION_TARGET,
     INDEX_OF_DIFFICULTY,
     MODELS,
@@ -32,6 +33,7 @@ from arm_suite.reach import (
     SIGNAL_SLICES,
     SIGNALS_SIZE,
     START_HAND,
+    VELOCITY_TOLERANCE,
     ReachTask,
     default_arena,
     tolerance_for_index,

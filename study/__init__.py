@@ -7,5 +7,5 @@ and the backends that run them (local processes or Ray).
 - `study.status`: where each job stands (progress lines, `--status`).
 - `study.backends`: local spawn processes or Ray tasks.
 
-The report and the paper's findings are analysis's (`analysis.report`, `analysis.findings`).
+The report and the paper's claims are analysis's (`analysis.report`, `analysis.claims`).
 """

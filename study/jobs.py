@@ -11,6 +11,7 @@ Nothing here imports JAX or Ray at module level.
 
 import dataclasses
 import os
+import shutil
 import sys
 import time
 import traceback
@@ -50,6 +51,9 @@ class Job:
     fail_attempts: int = 0
     # (host, pid) of the study driver: a job on the same host stops when the driver dies.
     driver: Optional[Tuple[str, int]] = None
+    # A converged job drops its checkpoints (~0.4 GB each, mostly replay) once evaluated
+    # unless this is set; an unconverged one keeps them, since --extend_to trains on from them.
+    keep_checkpoints: bool = False
 
     @property
     def name(self):
@@ -223,7 +227,33 @@ def evaluate_trained(job, summary, resumed_from, start, train_start):
     write_json_atomic(
         os.path.join(job.workdir, "job.json"), {k: v for k, v in result.items() if k != "metrics"}
     )
+    if not job.keep_checkpoints:
+        removed = drop_checkpoints(job.workdir, summary)
+        if removed:
+            _append_log(job, f"evaluated: removed {', '.join(removed)} (keep_checkpoints off)")
     return result
+
+
+def drop_checkpoints(workdir, summary) -> List[str]:
+    """A finished, evaluated job's disk (its replay, ~0.4 GB per checkpoint, is most of a
+    study's): a converged job loses checkpoints/ altogether, an unconverged one keeps only its
+    newest checkpoint, which `--extend_to` trains on from.  What a user of the job needs
+    (policy, logs, evaluation, snapshots) stays.  Returns the removed paths (relative)."""
+    from agents import checkpoint as ckpt
+
+    folder = os.path.join(workdir, "checkpoints")
+    if not os.path.isdir(folder):
+        return []
+    if summary and summary.get("converged"):
+        shutil.rmtree(folder)
+        return ["checkpoints/"]
+    steps = sorted(ckpt.saved_steps(folder))
+    removed = []
+    for step in steps[:-1]:
+        name = f"step_{step}"
+        shutil.rmtree(os.path.join(folder, name))
+        removed.append(f"checkpoints/{name}")
+    return removed
 
 
 def run_population_jobs(jobs: List[Job], report) -> None:

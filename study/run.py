@@ -44,6 +44,7 @@ import arm_suite  # noqa: E402
 from agents import cli, files  # noqa: E402
 from analysis.report import SETTINGS_FILE, fmt_num, write_report  # noqa: E402
 from study import backends, jobs  # noqa: E402
+from study import results as results_lib  # noqa: E402
 from study.jobs import Job, is_finished, job_dir, scan_results  # noqa: E402
 from study.status import (  # noqa: E402
     ProgressReporter,
@@ -161,6 +162,9 @@ def run_study(
     progress_every: float = PROGRESS_EVERY_S,
     population_size=None,
     extend_to=None,
+    results_dir=None,
+    commit_results=False,
+    keep_checkpoints=False,
 ) -> dict:
     """Runs the selected (cell, seed) jobs not finished yet, then writes the report.
 
@@ -179,7 +183,13 @@ def run_study(
         every selected job that has not converged and whose budget is below N trains on to N
         steps (from its last checkpoint; `agents.train --set total_steps=N`) and is evaluated
         again, its earlier evaluation kept as `evaluation_step_<step>/`; converged jobs are
-        left as they are.
+        left as they are.  results_dir: a folder (e.g. the repository's `results/`) that
+        receives each finished job's small files and policy as it finishes
+        (study.results.publish), and from which the study directory's missing jobs are first
+        restored (so a study whose machine was lost resumes from it); its report is written
+        at the end.  commit_results: commit each published job in the git work tree that holds
+        results_dir.  keep_checkpoints: keep converged jobs' checkpoints (extending them
+        needs one); by default they are removed once the job is evaluated.
 
     Returns:
       dict(report (path), results (finished jobs in the study dir), failures (this run's),
@@ -216,12 +226,32 @@ def run_study(
     if concurrency is None:
         concurrency = os.cpu_count() or 1  # single-threaded jobs: one per core
     study_dir = os.path.abspath(study_dir)
-    check_study_settings(
+    saved_settings = check_study_settings(
         study_dir,
         dict(preset=preset, overrides=overrides, rollouts=int(rollouts)),
         dict(cells=cells, seeds=seeds, backend=backend, video=bool(video), extend_to=extend_to),
     )
     injections = dict(parse_injections(os.environ.get(INJECT_ENV)), **(inject_failures or {}))
+    if commit_results and not results_dir:
+        raise ValueError("commit_results needs results_dir (the folder to commit)")
+    if results_dir:
+        results_dir = os.path.abspath(results_dir)
+        if commit_results and results_lib.git_toplevel(os.path.dirname(results_dir)) is None:
+            raise ValueError(f"commit_results: {results_dir} is not inside a git work tree")
+        published = files.read_json(os.path.join(results_dir, STUDY_FILE)) or {}
+        clash = {
+            k: dict(given=saved_settings[k], published=published[k])
+            for k in FIXED_SETTINGS
+            if k in published and published[k] != saved_settings[k]
+        }
+        if clash:
+            raise ValueError(
+                f"{results_dir} holds jobs of a study with other settings {clash}: one results "
+                "folder holds one protocol; choose another --results_dir"
+            )
+        restored = results_lib.restore(results_dir, study_dir)
+        if restored:
+            log(f"restored {len(restored)} finished job(s) from {results_dir}")
 
     todo, skipped, extended = [], [], []
     for cell in cells:
@@ -248,6 +278,7 @@ def run_study(
                     bool(video),
                     0,
                     fail,
+                    keep_checkpoints=bool(keep_checkpoints),
                 )
             )
     log(
@@ -295,6 +326,8 @@ def run_study(
                         f"done {job.name} [{done}/{total}]: train {r['train_s']:.0f} s, eval "
                         f"{r['eval_s']:.0f} s, success {fmt_num(r['metrics'].get('success_rate'))}"
                     )
+                    if results_dir:
+                        _publish(job, study_dir, results_dir, commit_results)
                 elif job.attempt < retries:
                     log(
                         f"FAILED {job.name} attempt {job.attempt + 1}/{retries + 1}, retrying: "
@@ -326,6 +359,9 @@ def run_study(
     results = scan_results(study_dir)
     report = write_report(study_dir, results, failures, log=log)
     log(f"report: {report}")
+    if results_dir:
+        published = write_report(results_dir, scan_results(results_dir), [], log=lambda m: None)
+        log(f"report of {results_dir}: {published}")
     return dict(
         report=report,
         results=results,
@@ -333,6 +369,22 @@ def run_study(
         ran=[j.name for j in todo],
         skipped=skipped,
     )
+
+
+def _publish(job, study_dir, results_dir, commit):
+    """Copies a finished job (and the study's settings) to results_dir, and commits them if
+    asked.  A failure here is logged, never fatal: the job itself is safe in study_dir."""
+    try:
+        paths = results_lib.publish(job.workdir, results_dir)
+        settings = os.path.join(study_dir, STUDY_FILE)
+        if paths and not os.path.exists(os.path.join(results_dir, STUDY_FILE)):
+            paths += results_lib.publish_settings(settings, results_dir)
+        if commit and results_lib.commit(paths, f"results: {job.cell} seed {job.seed}"):
+            log(f"committed {job.name} in {results_dir}")
+        elif paths:
+            log(f"published {job.name} in {results_dir}")
+    except (OSError, results_lib.ResultsError) as e:
+        log(f"could not publish {job.name} in {results_dir}: {e}")
 
 
 FLAGS = flags.FLAGS
@@ -402,6 +454,19 @@ def _define_flags():
         "last checkpoint) and evaluate it again; converged jobs are kept as they are. Must "
         "exceed the study's budget (the preset's total_steps with --set)",
     )
+    flags.DEFINE_string(
+        "results_dir",
+        "",
+        "folder that receives each finished job's small files and policy (~100 KB) as it "
+        "finishes, e.g. the repository's results/; missing jobs of --study_dir are first "
+        "restored from it, and its report is written at the end",
+    )
+    flags.DEFINE_bool("commit_results", False, "commit each job published in --results_dir (git)")
+    flags.DEFINE_bool(
+        "keep_checkpoints",
+        False,
+        "keep converged jobs' checkpoints (~0.4 GB each; needed to train them further)",
+    )
 
 
 def main(argv=None):
@@ -427,6 +492,9 @@ def main(argv=None):
                 FLAGS.retries,
                 population_size=FLAGS.population_size,
                 extend_to=FLAGS.extend_to,
+                results_dir=FLAGS.results_dir or None,
+                commit_results=FLAGS.commit_results,
+                keep_checkpoints=FLAGS.keep_checkpoints,
             )
         except KeyboardInterrupt as e:
             # run_study has said "interrupted" and stopped its jobs after their checkpoints; a

@@ -56,7 +56,11 @@ def test_a_fork_records_its_changes_and_origin(source, tmp_path):
     )
     with open(os.path.join(destination, "config.json")) as f:
         saved = json.load(f)
-    assert saved["forked_from"] == {"workdir": os.path.abspath(source), "step": 500}
+    assert saved["forked_from"] == {
+        "workdir": os.path.relpath(source, destination),
+        "step": 500,
+    }
+    assert os.path.samefile(os.path.join(destination, saved["forked_from"]["workdir"]), source)
     assert saved["overrides"][-2:] == ["mpo.hindsight_fraction=0.5", "total_steps=1500"]
     assert saved["config"]["mpo"]["hindsight_fraction"] == 0.5
     summary = train_lib.train(destination, progress=False)

@@ -282,6 +282,15 @@ def test_evaluate_workdir_writes_metrics_and_figures(tiny_workdir):
     assert data["movement_time"] is None and math.isnan(result["movement_time"])
     assert any("movement_time" in note for note in data["notes"])
     assert data["u_triphasic"] in (0, 1)
+    assert data["u_triphasic_slopes"] in (0, 1)
+    assert 0 <= data["u_triphasic_rollout_fraction"] <= 1
+    assert set(data["u_triphasic_rollout_fraction_per_pair"]) == {"S", "B", "E"}
+    assert set(data["u_triphasic_third_phase"]) == {"S", "B", "E"}
+    assert data["hand_speed_peak_mean"] <= data["hand_speed_peak_max"]
+    assert data["hand_acceleration_peak_mean"] <= data["hand_acceleration_peak_max"]
+    profiles = evaluate.load_profiles(tiny_workdir)
+    assert profiles["mean_speed"].shape == (100,) and profiles["mean_activation"].shape == (100, 6)
+    assert profiles["movement_time"].shape == (0,)  # no rollout succeeded
     assert set(data["u_triphasic_per_pair"]) == {"S", "B", "E"}
     assert set(data["u_triphasic_sequence"]) == {"S", "B", "E"}
     for name, label in data["u_triphasic_sequence"].items():
@@ -464,3 +473,51 @@ def test_headless_import_prints_no_glfw_error():
 
 def render_path():
     return os.path.join(os.path.dirname(arm_suite.__file__), "render.py")
+
+
+def test_triphasic_reading_per_rollout_counts_rollouts_and_pairs():
+    from tests.test_metrics import ROBUST_PATTERNS
+
+    tri, bi = ROBUST_PATTERNS["triphasic"], ROBUST_PATTERNS["biphasic"]
+    col = {m: i for i, m in enumerate(arm_suite.MUSCLES)}
+
+    def rollout(shoulder, elbow):
+        a = np.zeros((tri[0].size, 6))
+        a[:, col["SF"]], a[:, col["SE"]] = shoulder[:2]
+        a[:, col["EF"]], a[:, col["EE"]] = elbow[:2]
+        return a
+
+    # Shoulder triphasic in 3 of 4 rollouts, elbow in 1 of 4: the cell's score is 3/4.
+    acts = np.stack([rollout(tri, bi), rollout(tri, tri), rollout(tri, bi), rollout(bi, bi)])
+    reading = evaluate._triphasic_per_rollout(acts)
+    assert reading["score"] == pytest.approx(0.75)
+    assert reading["pairs"] == pytest.approx({"S": 0.75, "E": 0.25, "B": 0.0})
+    # Identical rollouts are read once, with the same answer.
+    same = evaluate._triphasic_per_rollout(np.stack([rollout(tri, bi)] * 3))
+    assert same == dict(score=1.0, pairs={"S": 1.0, "B": 0.0, "E": 0.0})
+
+
+def test_profile_shape_readings_on_known_profiles():
+    from analysis import metrics
+
+    t = np.linspace(0, 1, 101)
+    bell = np.exp(-((t - 0.5) ** 2) / (2 * 0.12**2))
+    early = np.where(t < 0.3, np.exp(-((t - 0.3) ** 2) / (2 * 0.06**2)), 0)
+    early = early + np.where(t >= 0.3, np.exp(-((t - 0.3) ** 2) / (2 * 0.2**2)), 0)
+    shape_bell = evaluate._profile_shape(bell, metrics.fit_gaussian_profile(bell, 0.01), 101)
+    shape_early = evaluate._profile_shape(early, metrics.fit_gaussian_profile(early, 0.01), 101)
+    assert abs(shape_bell["v_skewness"]) < 1e-6 and shape_early["v_skewness"] > 0.2
+    assert shape_bell["v_bell_misfit_left"] < 1e-3 and shape_bell["v_bell_misfit_right"] < 1e-3
+    # The skewed profile: a steep rise fitted by a symmetric Gaussian misfits both flanks.
+    assert shape_early["v_bell_misfit_left"] > 0.01 and shape_early["v_bell_misfit_right"] > 0.01
+
+
+def test_third_phase_duration_of_a_triphasic_pair():
+    from analysis import metrics
+    from tests.test_metrics import ROBUST_PATTERNS
+
+    a, b, _ = ROBUST_PATTERNS["triphasic"]
+    pattern = metrics.phase_changes(a, b)
+    duration = evaluate._third_phase(pattern, a.size)
+    assert duration == pytest.approx((a.size - 1 - pattern.change_indices[1]) / (a.size - 1))
+    assert 0.2 < duration < 0.6  # the closing burst at 0.75 of a 0-1 movement

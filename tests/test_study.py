@@ -21,7 +21,6 @@ import pytest
 import arm_suite
 from agents import checkpoint as ckpt
 from agents import files
-from analysis import findings as findings_lib
 from analysis import report as report_lib
 from study import backends, jobs, run, status
 from tests.test_kill_safety import _reap, _wait_for
@@ -90,43 +89,7 @@ def test_aggregate_means_std_and_invalid_v_bell():
     assert math.isnan(cells["baseline_pos_id2"]["v_bell"])  # null = invalid
 
 
-def test_findings_pass_fail_not_run():
-    cells = []
-    for k in (2, 3, 4, 5):
-        cells.append(
-            dict(
-                arm_suite.parse_name(f"baseline_pos_id{k}"),
-                cell=f"baseline_pos_id{k}",
-                n_seeds=1,
-                v_bell=float("nan"),
-                v_bell_n_valid=0,
-                u_triphasic=0,
-                p_line=0.95,
-                movement_time=0.3 + 0.1 * k,
-            )
-        )
-        cells.append(
-            dict(
-                arm_suite.parse_name(f"baseline_pos_vel_id{k}"),
-                cell=f"baseline_pos_vel_id{k}",
-                n_seeds=1,
-                v_bell=0.7 + 0.05 * k,
-                v_bell_n_valid=1,
-                u_triphasic=1,
-                p_line=0.85 if k == 5 else 0.95,
-                movement_time=0.5,
-            )
-        )
-    status = {f["claim"][:3]: f["status"] for f in findings_lib.findings(cells)}
-    # (d): baseline pos_vel has a constant movement time, so its R_F is undefined: FAIL
-    assert status == {"(a)": "PASS", "(b)": "PASS", "(c)": "PASS", "(d)": "FAIL", "(e)": "FAIL"}
-    only_pos = [c for c in cells if c["requirement"] == "pos"]
-    status = {f["claim"][:3]: f["status"] for f in findings_lib.findings(only_pos)}
-    assert status["(b)"] == "NOT RUN" and status["(c)"] == "NOT RUN"
-    assert all(f["status"] == "NOT RUN" for f in findings_lib.findings([]))
-
-
-def test_report_judges_findings_on_learned_agents_only(tmp_path):
+def test_report_judges_the_claims_on_learned_agents_only(tmp_path):
     # An agent that never reaches the target has metrics, but they are not those of a reach:
     # with it counted, (a) and (e) would fail.
     good = _result(
@@ -151,9 +114,13 @@ def test_report_judges_findings_on_learned_agents_only(tmp_path):
     with open(path) as f:
         report = f.read()
     assert "left out: baseline_pos_id3 seed 0" in report
-    findings = report.split("## The paper's findings")[1].split("## ")[0]
-    assert "**PASS** (a)" in findings and "**PASS** (e)" in findings
-    assert "baseline_pos_id3" not in findings.split("left out:")[1].split("\n", 1)[1]
+    judged = report.split("## The paper's claims")[1].split("\n## ")[0]
+    # With the agent that never reached the target, P4 (p_line >= 0.9) would fail; without
+    # it one agent is left, and one seed is never a result.
+    assert "**P4 undecided** (1 cells, 1 agents)" in judged
+    assert "min p_line 0.95 over 1 cells" in judged and "one seed per cell" in judged
+    assert "**R4 holds**" in judged  # a counting claim: the one pos agent's v_bell is invalid
+    assert "On the paper's Table I: **fails**" in judged  # R1, P1 and P3 contradict its text
 
 
 # ----------------------------------------------------------------------------- convergence, report

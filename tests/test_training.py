@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from agents import checkpoint as ckpt
-from agents import load_policy, train as train_lib
+from agents import load_policy, policy as policy_lib, train as train_lib
 from agents.config import apply_overrides
 from agents.presets import PRESETS
 
@@ -241,3 +241,37 @@ def test_bad_input_errors(tmp_path):
         text=True,
     )
     assert result.returncode == 2 and "give --env" in result.stderr
+
+
+def test_snapshots_are_the_policies_of_shorter_budgets(tmp_path):
+    # A snapshot at step N must be exactly the policy a run with total_steps=N ends with:
+    # that is what lets one long run stand for every shorter budget.
+    from analysis import evaluate
+
+    long_run, short_run = str(tmp_path / "long"), str(tmp_path / "short")
+    long_rows = _tiny_run(long_run, 2, ["snapshot_every=250"])
+    short_rows = _tiny_run(short_run, 2, ["total_steps=500"])
+    assert policy_lib.snapshot_steps(long_run) == [250, 500, 750, 1000]
+    assert policy_lib.snapshot_steps(short_run) == []
+    for key in ("train_return", "critic_loss", "q_mean"):  # snapshots leave training alone
+        assert long_rows[0][key] == short_rows[0][key], key
+    obs = np.random.default_rng(1).normal(size=(5, load_policy(long_run).obs_dim))
+    obs = obs.astype(np.float32)
+    at_500 = load_policy(long_run, step=500)
+    assert at_500.steps == 500
+    np.testing.assert_array_equal(at_500(obs), load_policy(short_run)(obs))
+    np.testing.assert_array_equal(load_policy(long_run, step=1000)(obs), load_policy(long_run)(obs))
+    assert not np.array_equal(at_500(obs), load_policy(long_run)(obs))
+    with pytest.raises(FileNotFoundError, match="kept steps: 250, 500, 750, 1000"):
+        load_policy(long_run, step=600)
+    with pytest.raises(FileNotFoundError, match="snapshot_every"):
+        load_policy(short_run, step=500)
+    record = evaluate.evaluate_workdir(
+        long_run, num_rollouts=2, video=False, progress=False, policy_step=500
+    )
+    out = os.path.join(long_run, "evaluation_policy_500")
+    with open(os.path.join(out, "metrics.json")) as f:
+        saved = json.load(f)
+    assert saved["policy_steps"] == record["policy_steps"] == 500 and saved["policy_snapshot"]
+    assert saved["workdir"] == "long"  # the folder's name, never a machine's path
+    assert not os.path.exists(os.path.join(long_run, "evaluation"))

@@ -1,0 +1,175 @@
+"""A study's finished jobs as a small folder that outlives the machine that trained them.
+
+`publish(workdir, results_dir)` copies what a user of a finished job needs (its settings,
+logs, summary, evaluation and policy: `RESULT_FILES`, ~100 KB) to
+`<results_dir>/<cell>/seed_<s>/`, the layout of the study directory itself, so the folder is
+a study directory of its own: the report reads it (`python -m analysis.report --study_dir
+results`), `agents.load_policy` and `python -m analysis.evaluate --workdir
+results/<cell>/seed_<s>` replay any agent from it.  `restore(results_dir, study_dir)` puts the
+published jobs back into a study directory whose machine was lost, so the runner treats them
+as finished.  `commit(results_dir, paths)` records published jobs in the enclosing git
+repository, one commit per job.
+
+Nothing here imports JAX; only the file layout of agents.train and study.jobs is read.
+"""
+
+import os
+import shutil
+import subprocess
+from typing import List, Optional
+
+from agents.files import read_json, replace_durably, temp_path
+from analysis.report import SETTINGS_FILE
+
+RESULT_FILES = (
+    "config.json",
+    "log.csv",
+    "summary.json",
+    "job.json",
+    "policy.npz",
+    os.path.join("evaluation", "metrics.json"),
+    os.path.join("evaluation", "profiles.npz"),
+)
+"""A finished job's files that a results folder keeps (relative to the job's workdir); job.json
+is absent for runs trained outside the study and is then skipped."""
+
+REQUIRED_FILES = ("config.json", "summary.json", "policy.npz", RESULT_FILES[-2])
+
+
+class ResultsError(ValueError):
+    """A job cannot be published or restored (what is missing is in the message)."""
+
+
+def job_relpath(cell, seed):
+    return os.path.join(cell, f"seed_{int(seed)}")
+
+
+def _copy(source, target):
+    os.makedirs(os.path.dirname(target), exist_ok=True)
+    tmp = temp_path(target)
+    shutil.copyfile(source, tmp)
+    replace_durably(tmp, target)
+
+
+def _job_identity(workdir):
+    config = read_json(os.path.join(workdir, "config.json"))
+    try:
+        return config["env"], int(config["seed"])
+    except (TypeError, KeyError, ValueError):
+        raise ResultsError(f"{workdir} holds no readable config.json (not a training run)")
+
+
+def publish(workdir, results_dir) -> List[str]:
+    """Copies a finished job's `RESULT_FILES` into `<results_dir>/<cell>/seed_<s>/` (each file
+    replaced atomically); returns the paths written.  Raises ResultsError when the job is not
+    finished and evaluated (the required files are named)."""
+    missing = [n for n in REQUIRED_FILES if not os.path.exists(os.path.join(workdir, n))]
+    if missing:
+        raise ResultsError(
+            f"{workdir} is not a finished, evaluated job: it lacks {', '.join(missing)}"
+        )
+    cell, seed = _job_identity(workdir)
+    target_dir = os.path.join(results_dir, job_relpath(cell, seed))
+    if os.path.abspath(target_dir) == os.path.abspath(workdir):
+        return []  # the study directory is the results folder
+    written = []
+    for name in RESULT_FILES:
+        source = os.path.join(workdir, name)
+        if os.path.exists(source):
+            target = os.path.join(target_dir, name)
+            _copy(source, target)
+            written.append(target)
+    return written
+
+
+def publish_settings(settings_path, results_dir) -> List[str]:
+    """Copies the study's settings file (study.json) into results_dir, so that it can be
+    restored as the study directory of a new machine; returns the path written."""
+    if not os.path.exists(settings_path):
+        return []
+    target = os.path.join(results_dir, os.path.basename(settings_path))
+    _copy(settings_path, target)
+    return [target]
+
+
+def published_jobs(results_dir) -> List[str]:
+    """The job folders (`<cell>/seed_<s>`, relative) under `results_dir` holding every
+    required file, sorted."""
+    found = []
+    if not os.path.isdir(results_dir):
+        return found
+    for cell in sorted(os.listdir(results_dir)):
+        root = os.path.join(results_dir, cell)
+        if not os.path.isdir(root):
+            continue
+        for name in sorted(os.listdir(root)):
+            job = os.path.join(cell, name)
+            if name.startswith("seed_") and all(
+                os.path.exists(os.path.join(results_dir, job, n)) for n in REQUIRED_FILES
+            ):
+                found.append(job)
+    return found
+
+
+def restore(results_dir, study_dir) -> List[str]:
+    """Copies every published job of `results_dir` into `study_dir` where the study directory
+    has no summary.json for it yet (a job the lost machine had finished, or never reached);
+    returns the jobs restored (relative names).  A job folder with training in progress
+    (a checkpoint or log but no summary) is left alone: its own files are newer."""
+    restored = []
+    settings = os.path.join(results_dir, SETTINGS_FILE)
+    if os.path.exists(settings) and not os.path.exists(os.path.join(study_dir, SETTINGS_FILE)):
+        _copy(settings, os.path.join(study_dir, SETTINGS_FILE))
+    for job in published_jobs(results_dir):
+        workdir = os.path.join(study_dir, job)
+        if os.path.exists(os.path.join(workdir, "summary.json")):
+            continue
+        if os.path.isdir(os.path.join(workdir, "checkpoints")):
+            continue
+        if os.path.abspath(workdir) == os.path.abspath(os.path.join(results_dir, job)):
+            continue
+        for name in RESULT_FILES:
+            source = os.path.join(results_dir, job, name)
+            if os.path.exists(source):
+                _copy(source, os.path.join(workdir, name))
+        restored.append(job)
+    return restored
+
+
+def git_toplevel(path) -> Optional[str]:
+    """The git work tree that holds `path`, or None."""
+    try:
+        out = subprocess.run(
+            ["git", "-C", os.path.abspath(path), "rev-parse", "--show-toplevel"],
+            capture_output=True,
+            text=True,
+            check=True,
+        )
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    return out.stdout.strip() or None
+
+
+def commit(paths, message) -> bool:
+    """Commits `paths` (files in one git work tree) with `message`, and nothing else that is
+    staged; returns False when there was nothing to commit.  Raises ResultsError when the
+    files are in no git work tree or git fails (its message)."""
+    if not paths:
+        return False
+    top = git_toplevel(os.path.dirname(os.path.abspath(paths[0])))
+    if top is None:
+        raise ResultsError(f"{paths[0]} is not inside a git work tree: cannot commit it")
+    relative = [os.path.relpath(os.path.abspath(p), top) for p in paths]
+
+    def git(*args):
+        return subprocess.run(["git", "-C", top, *args], capture_output=True, text=True)
+
+    added = git("add", "--", *relative)
+    if added.returncode:
+        raise ResultsError(f"git add failed: {added.stderr.strip()}")
+    if not git("diff", "--cached", "--quiet", "--", *relative).returncode:
+        return False  # identical to what is committed
+    done = git("commit", "-q", "-m", message, "--", *relative)
+    if done.returncode:
+        raise ResultsError(f"git commit failed: {done.stderr.strip() or done.stdout.strip()}")
+    return True

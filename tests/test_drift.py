@@ -1,0 +1,70 @@
+"""analysis.drift: policy snapshots evaluated along a run (movement against training length)."""
+
+import json
+import os
+
+import pytest
+
+from agents import train as train_lib
+from agents.files import write_json_atomic
+from analysis import drift
+
+ENV = "baseline_pos_id2"
+
+
+@pytest.fixture(scope="module")
+def snapshot_run(tmp_path_factory):
+    workdir = str(tmp_path_factory.mktemp("drift") / "run")
+    train_lib.train(
+        workdir, env=ENV, preset="tiny", progress=False, overrides=["snapshot_every=500"]
+    )
+    return workdir
+
+
+def test_steps_absolute_and_after_convergence(snapshot_run, tmp_path):
+    assert drift.resolve_steps(snapshot_run, steps=[1000, 500]) == [500, 1000]
+    with pytest.raises(ValueError, match="has not converged"):
+        drift.resolve_steps(snapshot_run, after_convergence=[0])
+    with pytest.raises(ValueError, match=r"no snapshot at step\(s\) \[700\]; kept: 500..1000"):
+        drift.resolve_steps(snapshot_run, steps=[700])
+    # A converged run: offsets count from its convergence step (summary.json).
+    summary = json.load(open(os.path.join(snapshot_run, "summary.json")))
+    write_json_atomic(os.path.join(snapshot_run, "summary.json"), dict(summary, converged_step=500))
+    try:
+        assert drift.resolve_steps(snapshot_run, after_convergence=[0, 500]) == [500, 1000]
+    finally:
+        write_json_atomic(os.path.join(snapshot_run, "summary.json"), summary)
+
+
+def test_converged_step_of_a_running_job_reads_its_log(tmp_path):
+    rows = "step,eval_success,target_success\n" + "".join(
+        f"{s},{e},{t}\n" for s, e, t in ((100, 1, 0), (200, 1, 1), (300, 1, 1), (400, 1, 1))
+    )
+    (tmp_path / "log.csv").write_text(rows)
+    write_json_atomic(tmp_path / "config.json", dict(config=dict(converge_consecutive=2)))
+    assert drift.converged_step(tmp_path) == 300  # the second of two rows in a row
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning")
+def test_drift_rows_per_step_and_action_merge_into_one_file(snapshot_run):
+    rows = drift.drift(snapshot_run, [500], num_rollouts=2, actions=("deterministic", "sampled"))
+    assert [(r["step"], r["action"]) for r in rows] == [(500, "deterministic"), (500, "sampled")]
+    assert all(r["num_rollouts"] == 2 for r in rows)
+    for name in ("evaluation_policy_500", "evaluation_policy_500_sampled"):
+        saved = json.load(open(os.path.join(snapshot_run, name, "metrics.json")))
+        assert saved["policy_steps"] == 500
+    sampled = json.load(
+        open(os.path.join(snapshot_run, "evaluation_policy_500_sampled", "metrics.json"))
+    )
+    assert sampled["evaluation"]["deterministic"] is False
+    drift.write_drift(snapshot_run, rows)
+    later = drift.drift(snapshot_run, [1000], num_rollouts=2)
+    drift.write_drift(snapshot_run, later + rows[:1])  # the same (step, action) is replaced
+    saved = drift.read_drift(snapshot_run)
+    assert [(r["step"], r["action"]) for r in saved] == [
+        ("500", "deterministic"),
+        ("500", "sampled"),
+        ("1000", "deterministic"),
+    ]
+    with pytest.raises(ValueError, match="'deterministic' or 'sampled'"):
+        drift.drift(snapshot_run, [500], actions=("greedy",))

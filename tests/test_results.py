@@ -1,0 +1,90 @@
+"""A study's results folder: finished jobs published as they finish (and committed), a lost
+study directory rebuilt from it, and finished jobs' disk.
+
+Jobs use study tests' 'tiny' preset with no learner updates (seconds each)."""
+
+import json
+import os
+import subprocess
+
+import numpy as np
+import pytest
+
+from agents import load_policy
+from study import jobs, results, run
+from tests.test_study import RUN
+
+CELL = "baseline_pos_id2"
+
+
+def _git(cwd, *args):
+    return subprocess.run(
+        ["git", "-C", str(cwd), *args], capture_output=True, text=True, check=True
+    )
+
+
+def test_published_results_rebuild_a_lost_study_and_its_report(tmp_path):
+    repo = tmp_path / "repo"
+    repo.mkdir()
+    _git(repo, "init", "-q")
+    _git(repo, "config", "user.email", "study@example.org")
+    _git(repo, "config", "user.name", "study")
+    results_dir, first = repo / "results", tmp_path / "first"
+    out = run.run_study(first, [CELL], results_dir=results_dir, commit_results=True, **RUN)
+    assert out["ran"] == [f"{CELL}/seed_0"]
+    published = results_dir / CELL / "seed_0"
+    for name in results.RESULT_FILES:
+        assert (published / name).is_file(), name
+    assert (results_dir / "study.json").is_file() and (results_dir / "report.md").is_file()
+    assert not (published / "checkpoints").exists()
+    log = _git(repo, "log", "--format=%s").stdout.split("\n")
+    assert log[0] == f"results: {CELL} seed 0"
+    committed = _git(repo, "show", "--name-only", "--format=", "HEAD").stdout.split()
+    assert f"results/{CELL}/seed_0/policy.npz" in committed
+    assert f"results/{CELL}/seed_0/evaluation/metrics.json" in committed
+    # The published policy is the trained one, loadable from the results folder alone.
+    trained, shipped = load_policy(jobs.job_dir(first, CELL, 0)), load_policy(published)
+    obs = np.random.default_rng(0).normal(size=(3, shipped.obs_dim)).astype(np.float32)
+    np.testing.assert_array_equal(trained(obs), shipped(obs))
+
+    # A new machine: an empty study directory resumes from the results folder, and the job
+    # counts as finished (not retrained); the report is the same.
+    second = tmp_path / "second"
+    again = run.run_study(second, [CELL], results_dir=results_dir, **RUN)
+    assert again["ran"] == [] and again["skipped"] == [f"{CELL}/seed_0"]
+    assert (second / "report.csv").read_text() == (first / "report.csv").read_text()
+    assert [r["steps"] for r in again["results"]] == [r["steps"] for r in out["results"]]
+
+    # One results folder, one protocol.
+    with pytest.raises(ValueError, match="one results folder holds one protocol"):
+        run.run_study(tmp_path / "third", [CELL], results_dir=results_dir, **dict(RUN, rollouts=6))
+
+
+def test_finished_jobs_drop_their_replay_by_default(tmp_path):
+    workdir = jobs.job_dir(tmp_path / "study", CELL, 0)
+    run.run_study(tmp_path / "study", [CELL], **dict(RUN, overrides=RUN["overrides"]))
+    # Not converged (DEP alone): only the newest checkpoint stays, for --extend_to.
+    assert sorted(os.listdir(os.path.join(workdir, "checkpoints"))) == ["LATEST", "step_1000"]
+    kept = jobs.job_dir(tmp_path / "kept", CELL, 0)
+    run.run_study(tmp_path / "kept", [CELL], keep_checkpoints=True, **RUN)
+    assert {"step_500", "step_1000"} <= set(os.listdir(os.path.join(kept, "checkpoints")))
+    # A converged job keeps no checkpoint at all; its policy and evaluation stay.
+    summary = json.load(open(os.path.join(kept, "summary.json")))
+    assert jobs.drop_checkpoints(kept, dict(summary, converged=True)) == ["checkpoints/"]
+    assert not os.path.exists(os.path.join(kept, "checkpoints"))
+    assert jobs.drop_checkpoints(kept, dict(summary, converged=True)) == []
+    for name in ("policy.npz", "log.csv", os.path.join("evaluation", "metrics.json")):
+        assert os.path.exists(os.path.join(kept, name))
+
+
+def test_publish_and_restore_refuse_what_is_not_a_finished_job(tmp_path):
+    with pytest.raises(results.ResultsError, match="not a finished, evaluated job"):
+        results.publish(tmp_path, tmp_path / "results")
+    (tmp_path / "results").mkdir()
+    assert results.published_jobs(tmp_path / "results") == []
+    with pytest.raises(ValueError, match="commit_results needs results_dir"):
+        run.run_study(tmp_path / "s", [CELL], commit_results=True, **RUN)
+    with pytest.raises(ValueError, match="not inside a git work tree"):
+        run.run_study(
+            tmp_path / "s", [CELL], results_dir=tmp_path / "results", commit_results=True, **RUN
+        )
