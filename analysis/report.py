@@ -16,7 +16,7 @@ import numpy as np
 
 import arm_suite
 from agents.files import read_json
-from analysis import figures, table
+from analysis import figures, study_figures, table
 from analysis.evaluate import NUMERIC_KEYS
 
 SETTINGS_FILE = "study.json"
@@ -462,8 +462,19 @@ def write_report(study_dir, results, failures, log: Callable[[str], None] = prin
             "",
         ]
     md += claims_section(counted)
+    composites = study_figures.draw_all(study_dir, counted, log=log)
+    if composites:
+        md += [
+            "## The paper's figures, from our agents",
+            "",
+            "Drawn from the agents that count; a panel without agents says what is missing.",
+            "",
+        ]
+        for rel, caption in composites:
+            md += [f"**{caption}**", "", f"![{caption}]({rel})", ""]
     if fitts:
-        md += ["## Movement time vs ID", ""] + [f"![{p}]({p})" for p in fitts] + [""]
+        md += ["## Movement time vs ID, per model and requirement", ""]
+        md += [f"![{p}]({p})" for p in fitts] + [""]
 
     md += [
         "## Agents (per cell and seed)",
