@@ -31,7 +31,9 @@ class TrainConfig:
     eval_episodes: int = 20  # greedy episodes on random training targets per evaluation
     checkpoint_every: int = 100_000  # steps between checkpoints (the most a kill can lose)
     keep_checkpoints: int = 2
-    time_limit: float = 3.0  # s per episode
+    # s per episode; None: the environment's own (the arm's tasks: 3 s; a dm_control suite
+    # task: its own limit), resolved when the run is created so config.json holds the number.
+    time_limit: typing.Optional[float] = None
     # Training-target distribution of the environment ('box' or 'joint', see arm_suite.reach);
     # other environments have no targets and ignore it.
     target_distribution: str = "box"
@@ -86,14 +88,14 @@ class TrainConfig:
             raise ValueError(
                 f"TrainConfig.converge_success must be in (0, 1], got {self.converge_success!r}"
             )
-        if not (
+        if self.time_limit is not None and not (
             _is_number(self.time_limit)
             and math.isfinite(self.time_limit)
             and 0 < self.time_limit <= MAX_TIME_LIMIT
         ):
             raise ValueError(
-                f"TrainConfig.time_limit must be a number of seconds in (0, {MAX_TIME_LIMIT}], "
-                f"got {self.time_limit!r}"
+                f"TrainConfig.time_limit must be a number of seconds in (0, {MAX_TIME_LIMIT}] "
+                f"(or unset: the environment's own), got {self.time_limit!r}"
             )
         if self.target_distribution not in TARGET_DISTRIBUTIONS:
             raise ValueError(
@@ -139,6 +141,8 @@ class TrainConfig:
 def _coerce(text, current, name):
     """Parses a flag string into the type of the field's current value."""
     try:
+        if current is None:  # an unset optional number (time_limit)
+            return float(text)
         if isinstance(current, bool):
             if text.lower() not in ("true", "false", "1", "0"):
                 raise ValueError

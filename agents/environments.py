@@ -98,7 +98,8 @@ class Interface:
 class Environment:
     """A named environment family member.
 
-    make(seed, time_limit, **overrides) -> a dm_env environment.
+    make(seed, time_limit, **overrides) -> a dm_env environment (time_limit None: its own).
+    default_time_limit() -> its own episode length, s.
     interface(env) -> its Interface.
     has_dep_sensor: whether DEP can drive it (use_dep).
     has_fixed_target: whether it has the paper's fixed-target evaluation (and so a success
@@ -116,6 +117,7 @@ class Environment:
     has_fixed_target: bool
     overrides: Callable = lambda purpose, config: {}
     goal_space: Optional[Callable] = None
+    default_time_limit: Optional[Callable] = None
 
 
 def _arm_environment(name):
@@ -124,9 +126,9 @@ def _arm_environment(name):
     arm_suite.parse_name(name)
 
     def make(seed, time_limit, **overrides):
-        return arm_suite.load(
-            name, seed=seed, observation_mode="flat", time_limit=time_limit, **overrides
-        )
+        if time_limit is not None:
+            overrides["time_limit"] = time_limit
+        return arm_suite.load(name, seed=seed, observation_mode="flat", **overrides)
 
     def interface(env):
         return Interface(
@@ -172,7 +174,16 @@ def _arm_environment(name):
             success_reward=task.reward_weights[0],
         )
 
-    return Environment(name, make, interface, True, True, overrides, goal_space)
+    return Environment(
+        name,
+        make,
+        interface,
+        True,
+        True,
+        overrides,
+        goal_space,
+        lambda: float(arm_suite.DEFAULT_TIME_LIMIT),
+    )
 
 
 def _dm_control_environment(name):
@@ -188,12 +199,18 @@ def _dm_control_environment(name):
         )
 
     def make(seed, time_limit, **overrides):
-        # Every suite task takes time_limit (s) and random as task arguments.
-        return suite.load(
-            domain, task, task_kwargs=dict(random=seed, time_limit=time_limit, **overrides)
-        )
+        # Every suite task takes time_limit (s) and random as task arguments; left out, the
+        # task keeps its own limit.
+        kwargs = dict(random=seed, **overrides)
+        if time_limit is not None:
+            kwargs["time_limit"] = time_limit
+        return suite.load(domain, task, task_kwargs=kwargs)
 
-    return Environment(name, make, Interface, False, False)
+    def default_time_limit():
+        env = make(0, None)
+        return float(round(env._step_limit * env.control_timestep(), 9))
+
+    return Environment(name, make, Interface, False, False, default_time_limit=default_time_limit)
 
 
 def get(name) -> Environment:

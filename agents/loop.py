@@ -10,6 +10,7 @@ numpy (measured: a jitted single-state actor call costs 56-61 us, about one env 
 dm_control suite tasks); this module reads only their specs through its `Interface`.
 """
 
+import dataclasses
 import math
 import time
 
@@ -57,9 +58,11 @@ class Trainer:
     """
 
     def __init__(self, env_name, seed, config: TrainConfig):
+        self.environment = environments.get(env_name)
+        if config.time_limit is None:  # the environment's own (agents.train records it)
+            config = dataclasses.replace(config, time_limit=self.environment.default_time_limit())
         self.env_name, self.seed, self.config = env_name, int(seed), config
         mpo, w = config.mpo, config.num_envs
-        self.environment = environments.get(env_name)
         if config.use_dep and not self.environment.has_dep_sensor:
             raise ValueError(
                 f"use_dep=true needs a DEP sensor, and {env_name} declares none (DEP drives "

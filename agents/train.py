@@ -6,7 +6,7 @@ resumably.
   python -m agents.train --env hybrid_pos_vel_id4 --workdir runs/h4 --preset paper \
       --set mpo.batch_size=128 --set num_envs=20
   python -m agents.train --env dm_control/cartpole-balance --workdir runs/cp --preset paper \
-      --set time_limit=10 --set num_envs=1 --set mpo.steps_before_batches=10000
+      --set num_envs=1 --set mpo.steps_before_batches=10000
 
 Environments other than arm_suite cells (see agents.environments) train without DEP (Tonic's
 uniform warm-up) and have no fixed-target evaluation: their log leaves the success,
@@ -174,6 +174,8 @@ def _resolve(workdir, env=None, seed=None, preset=None, overrides=()):
                 "arm_suite's muscles from their lengths); drop --set use_dep=true"
             )
         config = dataclasses.replace(config, use_dep=False)
+    if config.time_limit is None:  # the environment's own episode length, recorded
+        config = dataclasses.replace(config, time_limit=environment.default_time_limit())
     seed = check_seed(0 if seed is None else seed)
     pending = dict(
         env=env, seed=seed, preset=preset, overrides=list(overrides), config=config.to_dict()

@@ -299,3 +299,20 @@ def test_the_target_joint_margin_reaches_training_and_evaluation_envs():
     env = trainer._evaluation_envs["fixed_target"][0]
     env.reset()
     np.testing.assert_allclose(env.task.goal, reach.EVALUATION_TARGET)
+
+
+def test_every_environment_keeps_its_own_episode_length(tmp_path):
+    from agents import train as train_lib
+
+    def recorded(env, overrides=()):
+        workdir = str(tmp_path / env.replace("/", "_") / str(len(overrides)))
+        train_lib.resolve_run(workdir, env=env, preset="paper", overrides=list(overrides))
+        with open(os.path.join(workdir, "config.json")) as f:
+            return json.load(f)["config"]["time_limit"]
+
+    assert recorded("dm_control/point_mass-easy") == 20.0  # the suite task's own 1000 steps
+    assert recorded("dm_control/cartpole-balance") == 10.0
+    assert recorded("baseline_pos_id2") == 3.0  # the arm's tasks: the paper's 3 s
+    assert recorded("dm_control/point_mass-easy", ["time_limit=2"]) == 2.0
+    env = environments.get("dm_control/point_mass-easy").make(0, None)
+    assert env._step_limit == 1000  # left unset, the task's own limit is not overridden
