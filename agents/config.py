@@ -51,7 +51,7 @@ class TrainConfig:
     # paper's fixed budget stays the default).
     stop_after_converged: int = 0
     # If > 0, also keep the policy every this many steps as snapshots/policy_<step>.npz
-    # (agents.policy.SNAPSHOT_DIR; ~60 KB each at the study preset's networks), so an agent can
+    # (agents.policy.SNAPSHOT_DIR; ~100 KB each at the study preset), so an agent can
     # be evaluated at any earlier training length without retraining (how the metrics drift
     # with training length, and the stop that a fixed-budget rule would have made).
     snapshot_every: int = 0

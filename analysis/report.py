@@ -537,29 +537,47 @@ def write_report(study_dir, results, failures, log: Callable[[str], None] = prin
     md += [
         "## Compute per cell",
         "",
-        "Summed over seeds: training wall-clock of the training loop over all resumes "
-        "(summary.json), environment steps, gradient updates, evaluation wall-clock, and job "
-        "wall-clock (the last job process from its first import: setup, JAX compilation, "
-        "training and evaluation; n/a for jobs run outside the study).",
+        "Summed over seeds: training CPU time (the training process's, over all resumes; "
+        "summary.json), training wall-clock, environment steps, gradient updates, the median "
+        "step of convergence, evaluation wall-clock, and job wall-clock (the last job process "
+        "from its first import: setup, JAX compilation, training and evaluation; n/a for "
+        "jobs run outside the study).",
         "",
     ]
-    keys = ("train_wall_s", "steps", "updates", "eval_s", "job_s")
+    keys = ("cpu_s", "train_wall_s", "steps", "updates", "eval_s", "job_s")
     rows, totals = [], np.zeros(len(keys))
     for c in cells:
         rs = [r for r in results if r["cell"] == c["cell"]]
         vals = [sum(as_float(r.get(k)) for r in rs) for k in keys]
         totals += np.nan_to_num(vals)
-        rows.append([c["cell"], len(rs)] + [fmt_num(v, 0) for v in vals])
+        steps = [r["converged_step"] for r in rs if r.get("converged_step") is not None]
+        row = [c["cell"], len(rs), fmt_num(vals[0] / 60, 1)] + [fmt_num(v, 0) for v in vals[1:4]]
+        row += [f"{int(np.median(steps)):,}" if steps else "-"]
+        rows.append(row + [fmt_num(v, 0) for v in vals[4:]])
     if rows:
-        rows.append(["**total**", len(results)] + [fmt_num(v, 0) for v in totals])
-    md += [
-        _md_table(
-            ("cell", "seeds", "training s", "env steps", "updates", "evaluation s", "job s"), rows
+        rows.append(
+            ["**total**", len(results), fmt_num(totals[0] / 60, 1)]
+            + [fmt_num(v, 0) for v in totals[1:4]]
+            + [""]
+            + [fmt_num(v, 0) for v in totals[4:]]
         )
-        if rows
-        else "(none finished)",
-        "",
-    ]
+    header = ("cell", "seeds", "training CPU-min", "training s", "env steps", "updates")
+    header += ("converged at (median)", "evaluation s", "job s")
+    md += [_md_table(header, rows) if rows else "(none finished)", ""]
+    measured = [as_float(r.get("cpu_s")) for r in results]
+    measured = [v for v in measured if math.isfinite(v)]
+    if measured:
+        per_job = float(np.mean(measured)) / 3600
+        full = per_job * len(arm_suite.ALL) * 3
+        md += [
+            f"Measured: {sum(measured) / 3600:.1f} core-hours of training for {len(measured)} "
+            f"job(s), {per_job * 60:.1f} CPU-min per job. At that mean, the full study "
+            f"({len(arm_suite.ALL)} cells x 3 seeds) is {full:.0f} core-hours: {full / 2:.0f} h "
+            f"on 2 cores, {full / 16:.1f} h on 16 cores, and on a Ray cluster with a core per "
+            f"job about the slowest job ({max(measured) / 3600:.1f} h here). An extrapolation "
+            "from the jobs finished so far: a partial study over-weights the cells it holds.",
+            "",
+        ]
 
     md += ["## Failures (latest run)", ""]
     if failures:

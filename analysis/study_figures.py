@@ -110,7 +110,7 @@ def fig2_hand_paths(agents: Agents, index=5):
         if k == 0:
             ax.set_ylabel("up from the shoulder (m)")
         _missing_note(ax, missing)
-        if k == len(MODELS) - 1:
+        if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=7, loc="lower right")
     fig.suptitle(f"Mean hand paths at ID {index} (one line per agent)", fontsize=10)
     return fig
@@ -143,7 +143,8 @@ def fig3_speed_profiles(agents: Agents, req="pos_vel_acc", index=5):
                     lw=1.2,
                     label=f"Gaussian, R^2 {fit.r2:.2f}",
                 )
-            ax.legend(fontsize=7, loc="upper right")
+            if ax.get_legend_handles_labels()[0]:
+                ax.legend(fontsize=7, loc="upper right")
         _missing_note(ax, [] if profiles else [f"{req} ID {index}"])
         ax.set_title(_name(model), fontsize=9)
         ax.set_xlabel("normalised time")

@@ -134,6 +134,7 @@ def _agent(cell, seed, converged=True, success=1.0, **m):
         converged_step=800_000 if converged else None,
         stopped_early=converged,
         final_target_success=success,
+        cpu_s=600.0 if converged else 2400.0,
     )
     return r
 
@@ -190,6 +191,12 @@ def test_report_marks_not_converged_cells_budgets_and_spread(tmp_path):
     # the study-level Fitts figure over the three converged IDs
     assert (tmp_path / "figures" / "fitts_baseline_pos_vel.png").exists()
     assert "R_F for baseline, pos_vel over IDs [3, 4, 5] only (not converged: IDs [2])." in report
+    compute = report.split("## Compute per cell")[1].split("\n## ")[0]
+    assert "| baseline_pos_vel_id3 | 2 | 20.0 |" in compute  # 2 x 600 CPU-s
+    assert "| 800,000 |" in compute
+    # 5 jobs, 4 x 600 + 2400 CPU-s: 1.33 core-hours, 16 CPU-min per job, 144 jobs 38 h.
+    assert "Measured: 1.3 core-hours of training for 5 job(s), 16.0 CPU-min per job" in compute
+    assert "the full study (48 cells x 3 seeds) is 38 core-hours: 19 h on 2 cores" in compute
 
 
 def _fake_job(
