@@ -29,11 +29,19 @@ RESULT_FILES = (
     "policy.npz",
     os.path.join("evaluation", "metrics.json"),
     os.path.join("evaluation", "profiles.npz"),
+    "drift.csv",
 )
 """A finished job's files that a results folder keeps (relative to the job's workdir); job.json
-is absent for runs trained outside the study and is then skipped."""
+(absent for runs trained outside the study) and drift.csv (analysis.drift's snapshot
+evaluations, when made) are skipped when missing."""
 
-REQUIRED_FILES = ("config.json", "summary.json", "policy.npz", RESULT_FILES[-2])
+OPTIONAL_FILES = ("job.json", "drift.csv")
+REQUIRED_FILES = (
+    "config.json",
+    "summary.json",
+    "policy.npz",
+    os.path.join("evaluation", "metrics.json"),
+)
 
 
 class ResultsError(ValueError):

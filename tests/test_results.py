@@ -34,7 +34,8 @@ def test_published_results_rebuild_a_lost_study_and_its_report(tmp_path):
     assert out["ran"] == [f"{CELL}/seed_0"]
     published = results_dir / CELL / "seed_0"
     for name in results.RESULT_FILES:
-        assert (published / name).is_file(), name
+        if name != "drift.csv":  # made by analysis.drift, not by the study
+            assert (published / name).is_file(), name
     assert (results_dir / "study.json").is_file() and (results_dir / "report.md").is_file()
     assert not (published / "checkpoints").exists()
     log = _git(repo, "log", "--format=%s").stdout.split("\n")
