@@ -3,6 +3,8 @@
 The former `quick` preset (10k DEP-only steps, 300k steps) is retired: it left every cell but
 the easiest unlearned."""
 
+import dataclasses
+
 from agents.config import TrainConfig
 from agents.mpo.config import MPOConfig
 from agents.dep import DEPConfig
@@ -94,6 +96,15 @@ PRESETS = {
     ),
 }
 
+
+# The full study's protocol (BUILD_NOTES.md, "Protocol"): the study learner, trained 1.6e6
+# steps past convergence (twice the study preset's margin, so that every job carries its
+# own check that the movement has stopped drifting: its snapshots at +0.8e6 and at the
+# stop, `python -m study --drift`), with a policy snapshot every 1e5 steps (~100 KB each:
+# any shorter budget re-evaluates without retraining).
+PRESETS["protocol"] = dataclasses.replace(
+    PRESETS["study"], stop_after_converged=1_600_000, snapshot_every=100_000
+)
 
 RETIRED = {"quick": "it left every cell but baseline_pos_id2 unlearned; use 'study'"}
 

@@ -54,6 +54,10 @@ class Job:
     # A converged job drops its checkpoints (~0.4 GB each, mostly replay) once evaluated
     # unless this is set; an unconverged one keeps them, since --extend_to trains on from them.
     keep_checkpoints: bool = False
+    # Snapshot steps after convergence (env steps) at which a converged job's policy is also
+    # evaluated, deterministic and sampled, into drift.csv (analysis.drift): how far the
+    # movement still moved before the stop.
+    drift: Tuple[int, ...] = ()
 
     @property
     def name(self):
@@ -227,11 +231,37 @@ def evaluate_trained(job, summary, resumed_from, start, train_start):
     write_json_atomic(
         os.path.join(job.workdir, "job.json"), {k: v for k, v in result.items() if k != "metrics"}
     )
+    if job.drift and summary.get("converged"):
+        _evaluate_drift(job)
     if not job.keep_checkpoints:
         removed = drop_checkpoints(job.workdir, summary)
         if removed:
             _append_log(job, f"evaluated: removed {', '.join(removed)} (keep_checkpoints off)")
     return result
+
+
+def _evaluate_drift(job):
+    """drift.csv rows for the job's snapshots at `job.drift` steps after convergence (those
+    it keeps; a run without snapshots gets none, with a note in job.log)."""
+    from agents.policy import snapshot_steps
+    from analysis import drift
+
+    start = drift.converged_step(job.workdir)
+    kept = set(snapshot_steps(job.workdir))
+    steps = [start + int(d) for d in job.drift if start + int(d) in kept]
+    if len(steps) < len(job.drift):
+        _append_log(
+            job,
+            f"drift: snapshots kept at {len(steps)} of the {len(job.drift)} steps asked "
+            "(train with --set snapshot_every=N)",
+        )
+    done = {(int(r["step"]), r["action"]) for r in drift.read_drift(job.workdir)}
+    todo = [s for s in steps if (s, "sampled") not in done or (s, "deterministic") not in done]
+    if todo:
+        rows = drift.drift(
+            job.workdir, todo, job.rollouts, ("deterministic", "sampled"), seed=job.seed
+        )
+        drift.write_drift(job.workdir, rows)
 
 
 def drop_checkpoints(workdir, summary) -> List[str]:

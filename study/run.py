@@ -165,6 +165,7 @@ def run_study(
     results_dir=None,
     commit_results=False,
     keep_checkpoints=False,
+    drift=(),
 ) -> dict:
     """Runs the selected (cell, seed) jobs not finished yet, then writes the report.
 
@@ -189,7 +190,10 @@ def run_study(
         restored (so a study whose machine was lost resumes from it); its report is written
         at the end.  commit_results: commit each published job in the git work tree that holds
         results_dir.  keep_checkpoints: keep converged jobs' checkpoints (extending them
-        needs one); by default they are removed once the job is evaluated.
+        needs one); by default they are removed once the job is evaluated.  drift: steps after
+        convergence (env steps) at which each converged job's policy snapshots are also
+        evaluated, deterministic and sampled, into its drift.csv (analysis.drift; the
+        training needs snapshot_every).
 
     Returns:
       dict(report (path), results (finished jobs in the study dir), failures (this run's),
@@ -279,6 +283,7 @@ def run_study(
                     0,
                     fail,
                     keep_checkpoints=bool(keep_checkpoints),
+                    drift=tuple(int(d) for d in drift),
                 )
             )
     log(
@@ -412,7 +417,8 @@ def _define_flags():
         "preset",
         "study",
         "training preset (agents/presets.py): study (the default: the paper's DEP warm-up, then "
-        "a cheaper learner), paper, tiny",
+        "a cheaper learner), protocol (the full study's: study trained 1.6e6 steps past "
+        "convergence, with policy snapshots), paper, tiny",
     )
     flags.DEFINE_bool(
         "status",
@@ -462,6 +468,13 @@ def _define_flags():
         "restored from it, and its report is written at the end",
     )
     flags.DEFINE_bool("commit_results", False, "commit each job published in --results_dir (git)")
+    flags.DEFINE_list(
+        "drift",
+        [],
+        "steps after convergence at which each converged job's policy snapshots are also "
+        "evaluated (deterministic and sampled) into its drift.csv, e.g. 0,400000,800000; needs "
+        "--set snapshot_every=N (the protocol preset keeps them)",
+    )
     flags.DEFINE_bool(
         "keep_checkpoints",
         False,
@@ -495,6 +508,7 @@ def main(argv=None):
                 results_dir=FLAGS.results_dir or None,
                 commit_results=FLAGS.commit_results,
                 keep_checkpoints=FLAGS.keep_checkpoints,
+                drift=[int(float(d)) for d in FLAGS.drift],
             )
         except KeyboardInterrupt as e:
             # run_study has said "interrupted" and stopped its jobs after their checkpoints; a

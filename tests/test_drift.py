@@ -68,3 +68,25 @@ def test_drift_rows_per_step_and_action_merge_into_one_file(snapshot_run):
     ]
     with pytest.raises(ValueError, match="'deterministic' or 'sampled'"):
         drift.drift(snapshot_run, [500], actions=("greedy",))
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning")
+def test_a_converged_study_job_evaluates_its_drift_points(snapshot_run):
+    from study import jobs
+
+    summary = json.load(open(os.path.join(snapshot_run, "summary.json")))
+    converged = dict(summary, converged=True, converged_step=500)
+    write_json_atomic(os.path.join(snapshot_run, "summary.json"), converged)
+    try:
+        job = jobs.Job(ENV, 0, snapshot_run, "tiny", rollouts=2, video=False, drift=(0, 500, 900))
+        os.remove(os.path.join(snapshot_run, drift.DRIFT_FILE))
+        jobs._evaluate_drift(job)
+        rows = drift.read_drift(snapshot_run)
+        assert {(r["step"], r["action"]) for r in rows} == {
+            (step, action) for step in ("500", "1000") for action in ("deterministic", "sampled")
+        }
+        assert [r["steps_after_convergence"] for r in rows[::2]] == ["0", "500"]
+        log = open(os.path.join(snapshot_run, "job.log")).read()
+        assert "snapshots kept at 2 of the 3 steps asked" in log  # +900 has no snapshot
+    finally:
+        write_json_atomic(os.path.join(snapshot_run, "summary.json"), summary)
