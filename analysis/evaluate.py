@@ -621,7 +621,13 @@ def evaluate_workdir(
         files=files,
     )
     files["metrics"] = os.path.join(out_dir, "metrics.json")
-    write_json_atomic(files["metrics"], _strict_json(record), allow_nan=False)
+    # The file names relative to the run's folder: a machine's absolute paths would not travel
+    # with the files (the returned record keeps the paths as written).
+    saved = dict(
+        record,
+        files={k: os.path.relpath(os.fspath(v), os.fspath(workdir)) for k, v in files.items()},
+    )
+    write_json_atomic(files["metrics"], _strict_json(saved), allow_nan=False)
     return record
 
 

@@ -277,6 +277,10 @@ def test_evaluate_workdir_writes_metrics_and_figures(tiny_workdir):
         3,
     )
     assert data["env"] == "hybrid_pos_vel_id3"
+    # No machine's path in the record: the run folder's name and relative file names.
+    assert data["workdir"] == os.path.basename(tiny_workdir)
+    assert data["files"]["metrics"] == os.path.join("evaluation", "metrics.json")
+    assert not any(os.path.isabs(p) for p in data["files"].values())
     assert data["num_rollouts"] == 20 and 1 <= data["num_kept"] <= 20
     assert data["success_rate"] == 0.0 and data["num_successful"] == 0
     assert data["movement_time"] is None and math.isnan(result["movement_time"])
