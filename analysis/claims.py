@@ -928,8 +928,9 @@ def judge(claim: Claim, samples: Samples, replicates=REPLICATES, seed=0) -> Verd
     return Verdict(claim, status, evidence, support, cells, seeds, needed)
 
 
-def judge_all(samples: Samples, replicates=REPLICATES) -> List[Verdict]:
-    return [judge(c, samples, replicates) for c in CLAIMS]
+def judge_all(samples: Samples, replicates=None) -> List[Verdict]:
+    """Every claim's verdict (replicates: default REPLICATES)."""
+    return [judge(c, samples, replicates or REPLICATES) for c in CLAIMS]
 
 
 # ------------------------------------------------------------------------------ rankings
