@@ -13,6 +13,7 @@ import time
 from typing import Callable, Dict, List, Mapping, Optional, Sequence
 
 import numpy as np
+from scipy import stats
 
 import arm_suite
 from agents.files import read_json
@@ -118,6 +119,12 @@ def aggregate(results: Sequence[Mapping]) -> List[dict]:
             valid = values[np.isfinite(values)]
             out[m] = float(valid.mean()) if valid.size else float("nan")
             out[f"{m}_std"] = float(valid.std(ddof=1)) if valid.size >= 2 else None
+            # Half-width of the t-based 95 % interval of the cell mean over its seeds.
+            out[f"{m}_ci"] = (
+                float(stats.t.ppf(0.975, valid.size - 1) * out[f"{m}_std"] / np.sqrt(valid.size))
+                if valid.size >= 2
+                else None
+            )
             out[f"{m}_min"] = float(valid.min()) if valid.size else float("nan")
             out[f"{m}_max"] = float(valid.max()) if valid.size else float("nan")
             if m == "v_bell":
@@ -254,7 +261,8 @@ def _md_table(header, rows):
 
 
 def _spread(c, metric, digits=2):
-    """'mean±std [min, max]' over a cell's counted seeds; '-' when undefined."""
+    """'mean±std [min, max] CI ±h' over a cell's counted seeds (h: the half-width of the
+    t-based 95 % interval of the mean); '-' when undefined."""
     mean = c.get(metric)
     if mean is None:
         return "n/a"
@@ -262,6 +270,8 @@ def _spread(c, metric, digits=2):
     if c.get(f"{metric}_std") is not None:
         text += f"±{fmt_num(c[f'{metric}_std'], digits)}"
         text += f" [{fmt_num(c.get(f'{metric}_min'), digits)}, {fmt_num(c.get(f'{metric}_max'), digits)}]"
+        if c.get(f"{metric}_ci") is not None:
+            text += f" CI ±{fmt_num(c[f'{metric}_ci'], digits)}"
     return text
 
 
@@ -413,7 +423,8 @@ def write_report(study_dir, results, failures, log: Callable[[str], None] = prin
         table.to_compact_markdown(cells),
         "## Seed spread per cell",
         "",
-        "Mean ± sample std [min, max] over the seeds that count (over all seeds for a cell "
+        "Mean ± sample std [min, max] and the t-based 95 % interval of the mean (CI ± its "
+        "half-width) over the seeds that count (over all seeds for a cell "
         "where none does). v_bell margin: how far (m/s) the deepest dip on either side of the "
         "peak falls under the 10 %-of-peak threshold (< 0: invalid).",
         "",

@@ -183,7 +183,8 @@ def test_report_marks_not_converged_cells_budgets_and_spread(tmp_path):
     assert cells[2].startswith("0.84 (")
     assert "did not converge" in report and "baseline_pos_vel_id2 seed 0" in report
     spread = report.split("## Seed spread per cell")[1].split("## ")[0]
-    assert "| baseline_pos_vel_id3 | 2/2 | 0.89±0.07 [0.84, 0.94] |" in spread
+    # Two seeds: sd 0.071, t(0.975, 1) = 12.71, so the mean's 95 % interval is ±0.64.
+    assert "| baseline_pos_vel_id3 | 2/2 | 0.89±0.07 [0.84, 0.94] CI ±0.64 |" in spread
     assert "| baseline_pos_vel_id2 | 0/1 |" in spread
     agents = report.split("## Agents")[1].split("## ")[0]
     assert "study, 4,000,000/4,000,000 steps, **not converged**" in agents
