@@ -2,7 +2,6 @@
 `--status` view (while a study runs or after it stopped).
 """
 
-import csv
 import math
 import os
 import threading
@@ -25,11 +24,13 @@ def log(message):
 
 
 def _log_rows(workdir) -> List[dict]:
-    """The rows of `<workdir>/log.csv` (agents.train's evaluation log), [] if none."""
+    """The rows of `<workdir>/log.csv` (agents.train's evaluation log, read by its own reader:
+    a last line cut by a kill mid-append is dropped), [] if none or unreadable."""
+    from agents.train import read_log
+
     try:
-        with open(os.path.join(workdir, "log.csv"), newline="") as f:
-            return list(csv.DictReader(f))
-    except (OSError, csv.Error):
+        return read_log(os.path.join(workdir, "log.csv"))
+    except ValueError:
         return []
 
 

@@ -229,6 +229,14 @@ def _fake_job(
     return workdir
 
 
+def test_progress_reads_a_log_whose_last_line_a_kill_cut(tmp_path):
+    workdir = _fake_job(tmp_path, "baseline_pos_id2", 600, log=[(500, 0.45, 0.6)])
+    with open(os.path.join(workdir, "log.csv"), "a") as f:
+        f.write("600,0.9")  # a row cut mid-append: no newline, too few fields
+    p = status.job_progress(workdir)
+    assert p["eval_success"] == 0.45  # the last complete row, not the cut one
+
+
 def test_eta_of_a_run_that_stops_after_convergence(tmp_path):
     # Not converged yet: the time to the budget is only an upper bound, and says so.
     stop = ["stop_after_converged=200"]
