@@ -101,6 +101,7 @@ def test_training_finished_by_budget_or_early_stop():
     assert train_lib.training_finished(dict(steps=500, stopped_early=True), config)
 
 
+@pytest.mark.slow
 def test_run_logs_convergence_columns_and_summary(tmp_path):
     workdir = str(tmp_path / "run")
     summary = train_lib.train(workdir, env=ENV, preset="tiny", progress=False)
@@ -114,6 +115,7 @@ def test_run_logs_convergence_columns_and_summary(tmp_path):
     assert summary["final_target_success"] == float(rows[-1]["target_success"])
 
 
+@pytest.mark.slow
 def test_stop_after_convergence_ends_the_run_early(tmp_path, monkeypatch):
     # The tiny preset never converges, so the criterion is replaced by one that the first
     # evaluation meets: what is tested is the stopping mechanism, not the criterion.
@@ -129,6 +131,7 @@ def test_stop_after_convergence_ends_the_run_early(tmp_path, monkeypatch):
     assert train_lib.training_finished(summary, train_lib.resolve_run(workdir)[4])
 
 
+@pytest.mark.slow
 def test_extending_a_finished_run_continues_steps_and_log(tmp_path):
     workdir = str(tmp_path / "run")
     first = train_lib.train(workdir, env=ENV, preset="tiny", progress=False)
@@ -145,6 +148,7 @@ def test_extending_a_finished_run_continues_steps_and_log(tmp_path):
     assert train_lib.train(workdir, progress=False)["steps"] == 2000
 
 
+@pytest.mark.slow
 def test_extension_refuses_other_changes_and_shorter_budgets(tmp_path):
     workdir = str(tmp_path / "run")
     train_lib.train(workdir, env=ENV, preset="tiny", progress=False, overrides=["total_steps=500"])

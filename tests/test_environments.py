@@ -109,6 +109,7 @@ def _rows(workdir):
     [(0, [], ARM_TINY_LOG), (3, ["use_dep=false"], ARM_TINY_NO_DEP_LOG)],
     ids=["dep", "no_dep"],
 )
+@pytest.mark.slow
 def test_arm_suite_tiny_run_reproduces_the_arm_only_loop(tmp_path, seed, overrides, expected):
     workdir = str(tmp_path / "arm")
     train_lib.train(
@@ -242,6 +243,7 @@ def test_use_dep_on_an_env_without_a_dep_sensor_fails_before_writing(tmp_path):
     assert not (workdir / "config.json").exists()
 
 
+@pytest.mark.slow
 def test_dm_control_cartpole_trains_at_the_tiny_preset(tmp_path):
     workdir = str(tmp_path / "cartpole")
     summary = train_lib.train(

@@ -102,6 +102,7 @@ def _assert_same(a, b):
         ("baseline_pos_id2", 0.5),
     ],
 )
+@pytest.mark.slow
 def test_trainer_restored_from_a_checkpoint_goes_on_exactly(tmp_path, env, hindsight_fraction):
     original = _trainer(env, hindsight_fraction)
     # 137 iterations of 2 envs: past the warm-up (200 steps, updates running), mid-episode
@@ -262,6 +263,7 @@ def _policy(workdir):
         return {k: data[k] for k in data.files}
 
 
+@pytest.mark.slow
 def test_run_sigkilled_at_several_points_and_resumed_is_the_uninterrupted_run(tmp_path):
     # The uninterrupted run in this process: the same program, XLA flags and machine.
     reference = str(tmp_path / "uninterrupted")

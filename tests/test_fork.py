@@ -37,6 +37,7 @@ def _snapshot(workdir):
     }
 
 
+@pytest.mark.slow
 def test_an_unchanged_fork_continues_exactly_as_the_source_did(source, tmp_path):
     before = _snapshot(source)
     destination = str(tmp_path / "same")
@@ -49,6 +50,7 @@ def test_an_unchanged_fork_continues_exactly_as_the_source_did(source, tmp_path)
     assert _snapshot(source) == before  # the source is not touched
 
 
+@pytest.mark.slow
 def test_a_fork_records_its_changes_and_origin(source, tmp_path):
     destination = str(tmp_path / "relabel")
     fork_lib.fork(

@@ -72,6 +72,7 @@ def _reap(driver, pid):
 
 
 # --------------------------------------------------------------------------------- the lock
+@pytest.mark.slow
 def test_two_trainers_started_together_one_runs_the_other_names_its_pid(tmp_path):
     workdir = str(tmp_path / "run")
     sets = ["total_steps=3000", "eval_every=500", "checkpoint_every=500"]
@@ -152,6 +153,7 @@ def _run_killed_at(workdir, point):
 
 
 @pytest.mark.parametrize("point", sorted(KILL_POINTS))
+@pytest.mark.slow
 def test_sigkill_at_end_of_run_save_then_resume_finishes_without_duplicates(tmp_path, point):
     workdir = str(tmp_path / "run")
     _run_killed_at(workdir, point)
@@ -189,6 +191,7 @@ def _copy(finished_run, tmp_path):
     return workdir
 
 
+@pytest.mark.slow
 def test_dangling_latest_and_corrupt_newest_fall_back_to_older_checkpoint(
     finished_run, tmp_path, capsys
 ):
@@ -231,6 +234,7 @@ def test_dangling_latest_and_corrupt_newest_fall_back_to_older_checkpoint(
     assert seen == [] and _steps(workdir) == [500, 1000]
 
 
+@pytest.mark.slow
 def test_run_whose_checkpoints_are_gone_stops_instead_of_restarting(finished_run, tmp_path):
     workdir = _copy(finished_run, tmp_path)
     os.remove(os.path.join(workdir, "summary.json"))
@@ -255,6 +259,7 @@ def test_run_whose_checkpoints_are_gone_stops_instead_of_restarting(finished_run
     assert train_lib.train(fresh, progress=False)["steps"] == 1000
 
 
+@pytest.mark.slow
 def test_sigterm_stops_training_after_a_checkpoint_of_the_current_step(tmp_path):
     workdir = str(tmp_path / "run")
     # No periodic checkpoint before the signal: the one found afterwards is the stop's.
@@ -311,6 +316,7 @@ def test_bad_settings_fail_before_anything_is_written(tmp_path, kwargs, message)
     assert not os.path.exists(workdir)
 
 
+@pytest.mark.slow
 def test_config_json_written_only_once_the_run_is_built(tmp_path, monkeypatch):
     workdir = str(tmp_path / "run")
 

@@ -37,6 +37,7 @@ def test_executed_mean_is_the_mean_where_the_clip_never_acts():
         acting.greedy(mean, mean, "median")
 
 
+@pytest.mark.slow
 def test_a_runs_greedy_action_is_what_its_loaded_policy_and_evaluations_act_with(tmp_path):
     workdir = str(tmp_path / "run")
     train_lib.train(
@@ -76,6 +77,7 @@ def test_a_bad_greedy_action_setting_lists_the_valid_ones():
         TrainConfig(greedy_action="argmax")
 
 
+@pytest.mark.slow
 def test_the_greedy_action_changes_evaluations_only_not_training(tmp_path):
     import csv
 

@@ -60,6 +60,7 @@ def _assert_same_run(got, want):
     return inexact
 
 
+@pytest.mark.slow
 def test_population_of_two_reproduces_two_separate_runs(tmp_path, capsys):
     for env, seed in AGENTS:
         train_lib.train(tmp_path / "apart" / env, env=env, seed=seed, preset="tiny", progress=False)
@@ -100,6 +101,7 @@ def test_population_of_two_reproduces_two_separate_runs(tmp_path, capsys):
 OUT_OF_PHASE = ["eval_every=250", "checkpoint_every=250", "mpo.steps_between_batches=30"]
 
 
+@pytest.mark.slow
 def test_killed_population_resumes_and_its_runs_go_on_with_agents_train(tmp_path):
     workdirs = [str(tmp_path / "pop" / env / f"seed_{seed}") for env, seed in AGENTS]
     cmd = [sys.executable, "-m", "agents.population"]
@@ -211,6 +213,7 @@ def test_cli_flags_name_the_members(tmp_path):
 
 
 # ----------------------------------------------------------------------------- the study
+@pytest.mark.slow
 def test_study_population_backend_runs_two_jobs_in_one_process(tmp_path):
     from study import jobs, run
 
@@ -242,6 +245,7 @@ def test_study_population_backend_runs_two_jobs_in_one_process(tmp_path):
     assert os.path.exists(out["report"])
 
 
+@pytest.mark.slow
 def test_killed_study_driver_stops_its_population_after_a_checkpoint_of_every_agent(tmp_path):
     """SIGKILL of a study driver on the population backend: the population process (its child)
     gets SIGTERM, saves every agent at the step it reached, frees their workdirs and ends."""

@@ -23,6 +23,7 @@ def _git(cwd, *args):
     )
 
 
+@pytest.mark.slow
 def test_published_results_rebuild_a_lost_study_and_its_report(tmp_path):
     repo = tmp_path / "repo"
     repo.mkdir()
@@ -61,6 +62,7 @@ def test_published_results_rebuild_a_lost_study_and_its_report(tmp_path):
         run.run_study(tmp_path / "third", [CELL], results_dir=results_dir, **dict(RUN, rollouts=6))
 
 
+@pytest.mark.slow
 def test_finished_jobs_drop_their_replay_by_default(tmp_path):
     workdir = jobs.job_dir(tmp_path / "study", CELL, 0)
     run.run_study(tmp_path / "study", [CELL], **dict(RUN, overrides=RUN["overrides"]))

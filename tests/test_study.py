@@ -349,6 +349,7 @@ def test_progress_writer_rate_limits_and_counts_steps(tmp_path):
     assert second["steps"] == 300 and second["steps_per_s"] > 0
 
 
+@pytest.mark.slow
 def test_status_cli_prints_the_jobs(tmp_path):
     _fake_job(tmp_path, "baseline_pos_id2", 600, log=[(500, 0.45, 0.6)])
     out = subprocess.run(
@@ -367,6 +368,7 @@ class _Killed(Exception):
     pass
 
 
+@pytest.mark.slow
 def test_resume_skip_retry_and_failure_report(tmp_path):
     from agents.train import train
 
@@ -405,7 +407,8 @@ def test_resume_skip_retry_and_failure_report(tmp_path):
     assert [r["cell"] for r in out["results"]] == [done]
     report = (tmp_path / "report.md").read_text()
     assert "InjectedFailure" in report and "did not converge or did not learn" in report
-    assert "(a) pos-only" in report and "Compute per cell" in report
+    assert "## The paper.s claims" in report and "**R4 holds**" in report
+    assert "Compute per cell" in report
     assert "act with the deterministic action(s) mean (mean: the Gaussian mean" in report
     with open(tmp_path / "results.csv") as f:
         rows = {r["cell"]: r for r in csv.DictReader(f)}
@@ -437,6 +440,7 @@ def _steps_logged(workdir):
         return [int(float(r["step"])) for r in csv.DictReader(f)]
 
 
+@pytest.mark.slow
 def test_extend_to_trains_unconverged_jobs_on_and_keeps_their_evaluation(tmp_path):
     from agents.train import train
 
@@ -495,6 +499,7 @@ def test_extension_budget_only_for_jobs_that_have_not_converged(tmp_path):
 
 # ----------------------------------------------------------------------------- Ray
 @pytest.mark.filterwarnings("ignore:os.fork:RuntimeWarning")  # ray.init's fork+exec
+@pytest.mark.slow
 def test_ray_backend_runs_two_cells(tmp_path):
     ray = pytest.importorskip("ray")
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
@@ -543,6 +548,7 @@ def test_job_thread_env_keeps_user_settings():
 
 
 @pytest.mark.parametrize("how", [signal.SIGKILL, signal.SIGTERM])
+@pytest.mark.slow
 def test_killed_study_driver_leaves_no_job_process(tmp_path, how):
     """SIGKILL or SIGTERM of the study driver ends its job process, which stops by a checkpoint
     of the step it reached and frees its workdir (issue 12)."""

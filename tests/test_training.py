@@ -24,6 +24,7 @@ def _rows(workdir):
         return list(csv.DictReader(f))
 
 
+@pytest.mark.slow
 def test_short_run_writes_logs_checkpoint_and_policy(tmp_path):
     workdir = str(tmp_path / "run")
     summary = train_lib.train(workdir, env=ENV, preset="tiny", progress=False)
@@ -52,6 +53,7 @@ def _tiny_run(workdir, seed, overrides):
     return _rows(workdir)
 
 
+@pytest.mark.slow
 def test_same_seed_same_first_losses_other_seed_differs(tmp_path):
     def first_row(name, seed):
         return _tiny_run(str(tmp_path / name), seed, ["total_steps=500"])[0]
@@ -62,6 +64,7 @@ def test_same_seed_same_first_losses_other_seed_differs(tmp_path):
     assert a["critic_loss"] != c["critic_loss"]
 
 
+@pytest.mark.slow
 def test_evaluation_count_leaves_training_unchanged(tmp_path):
     # The study preset's evaluation count was raised for the criterion's resolution; that is
     # only sound if evaluations draw on no random stream the training uses.
@@ -78,6 +81,7 @@ def test_evaluation_count_leaves_training_unchanged(tmp_path):
     np.testing.assert_array_equal(policy_few(obs), policy_many(obs))
 
 
+@pytest.mark.slow
 def test_warm_up_rows_are_not_evaluated_but_a_final_row_is(tmp_path):
     # Before the first update the greedy policy is the initial actor: no evaluation is run.
     rows = _tiny_run(
@@ -114,6 +118,7 @@ class _Killed(Exception):
     pass
 
 
+@pytest.mark.slow
 def test_resume_after_kill_continues_step_count(tmp_path):
     workdir = str(tmp_path / "run")
     overrides = ["total_steps=2000", "eval_every=500", "checkpoint_every=500"]
@@ -142,6 +147,7 @@ def test_resume_after_kill_continues_step_count(tmp_path):
     assert steps == [500, 1000, 1500, 2000]  # the row logged after the checkpoint is not doubled
 
 
+@pytest.mark.slow
 def test_sigkill_mid_run_then_resume_with_workdir_alone(tmp_path):
     workdir = str(tmp_path / "run")
     cmd = [sys.executable, "-m", "agents.train", f"--workdir={workdir}", "--noprogress"]
@@ -184,6 +190,7 @@ def test_sigkill_mid_run_then_resume_with_workdir_alone(tmp_path):
     assert seen[0] == killed_at + PRESETS["tiny"].num_envs
 
 
+@pytest.mark.slow
 def test_corrupted_and_incompatible_checkpoints_raise(tmp_path):
     workdir = str(tmp_path / "run")
     train_lib.train(
@@ -218,6 +225,7 @@ def test_corrupted_and_incompatible_checkpoints_raise(tmp_path):
         train_lib.train(other, progress=False)
 
 
+@pytest.mark.slow
 def test_bad_input_errors(tmp_path):
     with pytest.raises(ValueError, match="give --env"):
         train_lib.train(str(tmp_path / "empty"), progress=False)
@@ -243,6 +251,7 @@ def test_bad_input_errors(tmp_path):
     assert result.returncode == 2 and "give --env" in result.stderr
 
 
+@pytest.mark.slow
 def test_snapshots_are_the_policies_of_shorter_budgets(tmp_path):
     # A snapshot at step N must be exactly the policy a run with total_steps=N ends with:
     # that is what lets one long run stand for every shorter budget.
