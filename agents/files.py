@@ -18,14 +18,6 @@ from collections.abc import Mapping
 
 TMP_SUFFIX = ".tmp"
 LOCK_FILE = ".lock"
-# The fixed temporary names of earlier versions, which a kill could leave in a run directory.
-LEGACY_TEMPORARIES = (
-    "LATEST.tmp",
-    "log.csv.tmp",
-    "config.json.tmp",
-    "summary.json.tmp",
-    "policy.npz.tmp.npz",
-)
 
 
 def temp_path(path, suffix=TMP_SUFFIX):
@@ -124,7 +116,7 @@ def remove_temporaries(directory):
             continue
         parts = stem[: -len(TMP_SUFFIX)].rsplit(".", 2)
         unique = len(parts) == 3 and parts[1].isdigit() and len(parts[2]) == 8
-        if unique or name in LEGACY_TEMPORARIES:
+        if unique:
             _remove_quietly(os.path.join(directory, name))
             removed.append(name)
     return sorted(removed)

@@ -1,7 +1,6 @@
-"""Named training budgets. `paper` is the paper's settings; `study` the budget the study runs
-(chosen by measurement: BUILD_NOTES.md); `tiny` is for tests and smoke runs (it does not learn).
-The former `quick` preset (10k DEP-only steps, 300k steps) is retired: it left every cell but
-the easiest unlearned."""
+"""Named training budgets. `paper` is the paper's settings; `study` the cheaper learner chosen by
+measurement (BUILD_NOTES.md); `protocol` the full study's (`study` trained longer past
+convergence, with policy snapshots); `tiny` is for tests and smoke runs (it does not learn)."""
 
 import dataclasses
 
@@ -106,12 +105,8 @@ PRESETS["protocol"] = dataclasses.replace(
     PRESETS["study"], stop_after_converged=1_600_000, snapshot_every=100_000
 )
 
-RETIRED = {"quick": "it left every cell but baseline_pos_id2 unlearned; use 'study'"}
-
 
 def get_preset(name):
-    if name in RETIRED:
-        raise ValueError(f"preset {name!r} was retired: {RETIRED[name]}; valid: {sorted(PRESETS)}")
     if name not in PRESETS:
         raise ValueError(f"unknown preset {name!r}; valid: {sorted(PRESETS)}")
     return PRESETS[name]

@@ -40,9 +40,6 @@ import os
 import warnings
 from typing import Dict, List, Optional, Sequence, Tuple
 
-# MUJOCO_GL must be set before dm_control is first imported (arm_suite imports it).
-os.environ.setdefault("MUJOCO_GL", "egl")
-
 import numpy as np  # noqa: E402
 
 import arm_suite  # noqa: E402

@@ -35,10 +35,8 @@ import os
 import sys
 from typing import Callable, Dict, List, Optional
 
-# Rendering needs the backend chosen before dm_control is first imported (setdefault: a user's
-# choice wins).  Importing arm_suite alone never sets it.
-os.environ.setdefault("MUJOCO_GL", "egl")
-
+# Rendering's GL backend is chosen by arm_suite's import (EGL, else OSMesa, unless the user
+# set MUJOCO_GL), before its dm_control import.
 import numpy as np  # noqa: E402
 
 import arm_suite  # noqa: E402
@@ -335,8 +333,8 @@ def render_rollout_video(
 ):
     """Renders rollout 0 of `collect_rollouts(env_name, policy, seed=seed)` to a GIF.
 
-    Needs an offscreen GL backend (MUJOCO_GL=egl, set by this module before dm_control is
-    imported).  Software rendering costs ~40 ms a 320x240 frame (~13 s for 301 frames).
+    Needs an offscreen GL backend (EGL or OSMesa: arm_suite's import chooses one on a machine
+    without a display).  Software rendering costs ~40 ms a 320x240 frame (~13 s for 301 frames).
 
     Args:
       path: the .gif to write.  max_steps: stop after this many control steps (None: the

@@ -343,11 +343,6 @@ class ReachTask(composer.Task):
             and np.array_equal(self._base_rot, np.eye(3))
         )
 
-    @property
-    def mujoco_timestep(self):
-        """The integration step (s): the same as `physics_timestep` (kept for older callers)."""
-        return self.physics_timestep
-
     def initialize_episode(self, physics, random_state):
         self._goal = (
             np.array(EVALUATION_TARGET) if self.evaluation else self.sample_target(random_state)

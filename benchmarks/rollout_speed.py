@@ -22,7 +22,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import numpy as np  # noqa: E402
 
-from analysis import rollouts as rollouts_lib  # noqa: E402  (sets MUJOCO_GL before dm_control)
+from analysis import rollouts as rollouts_lib  # noqa: E402
 import arm_suite  # noqa: E402
 import agents  # noqa: E402
 

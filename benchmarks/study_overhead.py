@@ -19,7 +19,7 @@ import time
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from study import run as study  # noqa: E402  (sets MUJOCO_GL before dm_control)
+from study import run as study  # noqa: E402
 
 
 def _cpu():

@@ -21,7 +21,6 @@ os.environ.setdefault(
     "XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
 )
 os.environ.setdefault("OMP_NUM_THREADS", "1")
-os.environ.setdefault("MUJOCO_GL", "egl")
 
 # Runnable from a checkout without installing it, like the other benchmarks.
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))

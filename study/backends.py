@@ -99,7 +99,6 @@ def _pid_alive(pid):
 
 def _local_child(conn, job, parent_pid=None):
     """Entry point of a spawned job process: runs the job, sends its Outcome back."""
-    os.environ.setdefault("MUJOCO_GL", "egl")
     # Own process group: a terminal's Ctrl-C reaches the driver only, which then stops the jobs
     # (SIGTERM) and waits for their checkpoints.
     os.setpgrp()
@@ -265,7 +264,6 @@ def _sigterm_as_interrupt():
 def _population_child(conn, jobs, log_path, parent_pid=None):
     """Entry point of a spawned population process: trains and evaluates `jobs` together,
     sending (index, Outcome) for each job as it ends. Its output goes to `log_path`."""
-    os.environ.setdefault("MUJOCO_GL", "egl")
     os.setpgrp()  # as _local_child: the driver alone stops it
     if parent_pid is not None:
         _die_with_parent(parent_pid)
@@ -450,7 +448,6 @@ class RayBackend:
             ray.init(
                 address=address or None,
                 include_dashboard=False,
-                runtime_env={"env_vars": {"MUJOCO_GL": "egl"}},
                 log_to_driver=False,
             )
         self._task = ray.remote(num_cpus=num_cpus, max_calls=1, max_retries=0)(_ray_job)

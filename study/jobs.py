@@ -17,7 +17,6 @@ import time
 import traceback
 from typing import List, Optional, Tuple
 
-os.environ.setdefault("MUJOCO_GL", "egl")  # before arm_suite imports dm_control
 
 import arm_suite  # noqa: E402
 from agents.files import WorkdirLock, read_json, to_json_types, write_json_atomic  # noqa: E402
@@ -106,7 +105,7 @@ PROGRESS_EVERY_S = 20.0
 
 def write_progress(workdir, **fields):
     """`<workdir>/progress.json`: the job's phase and counters, read by the study's progress
-    lines and its --status view (`analysis.study.job_progress`); `updated` is epoch s."""
+    lines and its --status view (`study.status.job_progress`); `updated` is epoch s."""
     write_json_atomic(
         os.path.join(workdir, PROGRESS_FILE), dict(fields, updated=time.time(), pid=os.getpid())
     )
@@ -149,7 +148,6 @@ def run_job(job: Job) -> dict:
     """
     start = time.perf_counter()
     _check_injected_failure(job)
-    os.environ.setdefault("MUJOCO_GL", "egl")  # before the first dm_control import
     # Held over training and evaluation (train takes it again, re-entrantly): a rerun of the
     # study never works beside a job process that outlived its driver.
     with WorkdirLock(job.workdir):
@@ -297,7 +295,6 @@ def run_population_jobs(jobs: List[Job], report) -> None:
     from agents.population import Member, train_population
 
     start = time.perf_counter()
-    os.environ.setdefault("MUJOCO_GL", "egl")
     reported = set()
 
     def send(index, outcome):

@@ -6,7 +6,7 @@ r"""The factorial study: cells x seeds, each trained then evaluated, and one rep
   python -m study --cells '*' --seeds 1 --backend population --population_size 24
   python -m study --study_dir runs/study --status   # every job's state, any time
 
-(`arm-study` and `python -m analysis.study` are the same command.)  While jobs run, the driver
+(`arm-study` is the same command.)  While jobs run, the driver
 prints one progress line per running job every minute (step, greedy success, ETA; from each
 job's progress.json and log.csv).
 
@@ -36,7 +36,6 @@ import sys
 import time
 from typing import Dict, List, Mapping, Optional
 
-os.environ.setdefault("MUJOCO_GL", "egl")  # before arm_suite imports dm_control
 
 from absl import flags  # noqa: E402
 
@@ -483,7 +482,7 @@ def _define_flags():
 
 
 def main(argv=None):
-    """Console entry point (`arm-study`, `python -m study`, `python -m analysis.study`)."""
+    """Console entry point (`arm-study`, `python -m study`)."""
 
     def body():
         if FLAGS.status:

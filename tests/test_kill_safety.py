@@ -371,7 +371,7 @@ def test_log_row_cut_by_a_kill_and_leftover_temporaries_are_cleaned_on_start(
     os.makedirs(partial)
     with open(os.path.join(partial, "arrays.npz"), "wb") as f:
         f.write(b"PK")
-    leftovers = ["policy.npz.123.deadbeef.tmp.npz", "config.json.7.0011aabb.tmp", "log.csv.tmp"]
+    leftovers = ["policy.npz.123.deadbeef.tmp.npz", "config.json.7.0011aabb.tmp"]
     for name in leftovers + ["notes.tmp"]:
         open(os.path.join(workdir, name), "w").close()
     assert train_lib.train(workdir, progress=False)["steps"] == 1000

@@ -557,7 +557,7 @@ def test_killed_study_driver_leaves_no_job_process(tmp_path, how):
     cmd = [
         sys.executable,
         "-m",
-        "analysis.study",
+        "study",
         f"--cells={DRIVER_CELL}",
         "--seeds=1",
         "--preset=tiny",
