@@ -194,6 +194,18 @@ def apply_overrides(config, overrides):
     )
 
 
+def flat_fields(data, prefix=""):
+    """A nested settings dict (TrainConfig.to_dict()) as {'mpo.batch_size': 256, ...}; lists
+    become tuples so values compare as the dataclass fields do."""
+    out = {}
+    for key, value in data.items():
+        if isinstance(value, dict):
+            out.update(flat_fields(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = tuple(value) if isinstance(value, list) else value
+    return out
+
+
 def describe_fields(config: TrainConfig) -> typing.List[str]:
     """Every overridable key with its current value, for --help texts."""
     out = [

@@ -51,7 +51,7 @@ from agents import cli
 from agents import environments
 from agents import files
 from agents import train as train_lib
-from agents.config import TrainConfig, describe_fields
+from agents.config import TrainConfig, describe_fields, flat_fields
 from agents.mpo import acting
 from agents.mpo.learning import BATCH_KEYS, make_update_round, set_normalizer
 from agents.presets import PRESETS
@@ -73,23 +73,13 @@ class Member:
 def config_differences(configs: Sequence[TrainConfig], names: Sequence[str]) -> List[str]:
     """The TrainConfig fields on which `configs` disagree, one line each:
     'mpo.batch_size: 32 (name0), 16 (name1)' (dotted names; values per member)."""
-    flat = [_flatten(c.to_dict()) for c in configs]
+    flat = [flat_fields(c.to_dict()) for c in configs]
     lines = []
     for key in sorted(set().union(*flat)):
         values = [f.get(key) for f in flat]
         if any(v != values[0] for v in values[1:]):
             lines.append(f"{key}: " + ", ".join(f"{v!r} ({n})" for v, n in zip(values, names)))
     return lines
-
-
-def _flatten(data, prefix=""):
-    out = {}
-    for key, value in data.items():
-        if isinstance(value, dict):
-            out.update(_flatten(value, f"{prefix}{key}."))
-        else:
-            out[f"{prefix}{key}"] = tuple(value) if isinstance(value, list) else value
-    return out
 
 
 def check_same_config(configs, names):

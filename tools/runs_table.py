@@ -59,31 +59,17 @@ def _read_json(path):
         return None
 
 
-def _flat(d, prefix=""):
-    out = {}
-    for k, v in d.items():
-        if isinstance(v, dict):
-            out.update(_flat(v, f"{prefix}{k}."))
-        else:
-            out[f"{prefix}{k}"] = v
-    return out
-
-
 def settings_vs_study(config):
     """'field=value; ...' where the run's resolved settings differ from today's `study`
     preset (time_limit counted only where it differs from the arm's 3 s)."""
-    from agents.config import TrainConfig
+    from agents.config import TrainConfig, flat_fields
     from agents.presets import get_preset
 
-    study = _flat(get_preset("study").to_dict())
-    ours = _flat(TrainConfig.from_dict(config).to_dict())  # fields added since: defaults
+    study = flat_fields(get_preset("study").to_dict())
+    ours = flat_fields(TrainConfig.from_dict(config).to_dict())  # fields added since: defaults
     diff = []
     for key in sorted(set(study) | set(ours)):
         a, b = study.get(key), ours.get(key)
-        if isinstance(a, list):
-            a = tuple(a)
-        if isinstance(b, list):
-            b = tuple(b)
         if key == "time_limit" and a is None and b == 3.0:
             continue
         if a != b:
