@@ -120,7 +120,7 @@ def straight_line_r2(
     the straight movement (an orbit, a detour, a return) delays every later prediction.  A
     straight path that ends at the target scores 1 at any speed profile (timing plays no
     part); for paths that reach, the readings agree within a few hundredths (BUILD_NOTES.md,
-    Analysis: the reference-path table of ``benchmarks/metric_readings.py``).
+    Analysis: the reference-path table of ``tools/metric_readings.py``).
 
     The target is a disc when ``target_radius`` (m, the cell's position tolerance) is given:
     the straight movement then ends at the point of the disc nearest to the path's end (the

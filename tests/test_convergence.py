@@ -39,8 +39,8 @@ def test_convergence_needs_both_successes_at_consecutive_evaluations():
     assert train_lib.convergence(rows[:4]) is None
 
 
-def _benchmark(name):
-    path = os.path.join(os.path.dirname(os.path.dirname(__file__)), "benchmarks", name + ".py")
+def _benchmark(name, folder="benchmarks"):
+    path = os.path.join(os.path.dirname(os.path.dirname(__file__)), folder, name + ".py")
     spec = importlib.util.spec_from_file_location(name, path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
@@ -167,7 +167,7 @@ def _write_log(workdir, rows):
 
 
 def test_compare_runs_reads_cpu_rate_and_convergence_per_run(tmp_path, capsys):
-    compare = _benchmark("compare_runs")
+    compare = _benchmark("compare_runs", "tools")
     # Warm-up rows (cheap) then learning rows at 120 CPU-s per 100k steps.
     cpu = {1_000_000: 200.0, 1_100_000: 320.0, 1_200_000: 440.0, 1_300_000: 560.0}
     a = [

@@ -1,6 +1,6 @@
 """Where exploration holds the hand still enough: the relabelling's successes, by joint region.
 
-  python benchmarks/still_moments.py --cell optimality_principles_pos_vel_acc_id5 --steps 100000
+  python tools/still_moments.py --cell optimality_principles_pos_vel_acc_id5 --steps 100000
 
 Hindsight relabelling (agents/hindsight.py) can only teach goals where some episode held the
 hand still enough for the cell's requirement. This runs `--steps` env steps of one explorer

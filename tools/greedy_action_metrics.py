@@ -1,6 +1,6 @@
 """The paper's metrics of trained agents under each deterministic action, side by side.
 
-  python benchmarks/greedy_action_metrics.py --rollouts 200 WORKDIR [WORKDIR ...]
+  python tools/greedy_action_metrics.py --rollouts 200 WORKDIR [WORKDIR ...]
 
 For each run: `--rollouts` evaluation rollouts on the paper's fixed target (as
 `analysis.evaluate` collects them) acting with the Gaussian mean and with the mean of the

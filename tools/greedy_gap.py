@@ -1,6 +1,6 @@
 """Deterministic against sampled actions of a trained policy on random training targets.
 
-  python benchmarks/greedy_gap.py --workdir runs/optimality_principles_pos_vel_acc_id5 --episodes 100
+  python tools/greedy_gap.py --workdir runs/optimality_principles_pos_vel_acc_id5 --episodes 100
 
 Training acts with samples; the convergence criterion and the evaluation act with the run's
 deterministic action (`greedy_action`): `mean`, the Gaussian mean (Tonic's test action), or

@@ -1,6 +1,6 @@
 """How the candidate readings of p_line and u_triphasic score constructed reference cases.
 
-  python benchmarks/metric_readings.py
+  python tools/metric_readings.py
 
 p_line: reference hand paths from the start hand to the paper's evaluation target (D = 0.63 m),
 100 time-normalised points with minimum-jerk timing: straight; circular arcs whose sagitta is

@@ -1,11 +1,13 @@
 """Training logs of two or more runs side by side, joined on the env step: the reading of a
 paired-seed lever experiment (same seed, same warm-up, one setting changed).
 
-  python benchmarks/compare_runs.py RUN_A RUN_B [--columns train_success,eval_success]
-  python benchmarks/compare_runs.py /work/exp/s14/op5_s1_ns10 \
-      benchmarks/runs/session12_lr1e-3_seed1_optimality_principles_pos_vel_acc_id5 --from 2000000
+  python tools/compare_runs.py RUN_A RUN_B [--columns train_success,eval_success]
+  python tools/compare_runs.py experiments/relabelling_and_drift_2026-12/hindsight_0.8/\
+baseline_pos_id2/seed_0 experiments/relabelling_and_drift_2026-12/hindsight_0/\
+baseline_pos_id2/seed_0 --from 1000000
 
-RUN is a run directory (or a `benchmarks/runs/*` copy) holding log.csv. Prints one line per
+RUN is a run directory (a training workdir, or a kept copy under experiments/) holding
+log.csv. Prints one line per
 step logged by any of the runs ('-' where a run has no such row or an empty value), then for
 each run the step and CPU minutes at which it met the convergence criterion
 (`agents.train.convergence`, with the thresholds of its own config.json) and its mean CPU

@@ -6,7 +6,7 @@
 # so this is the random-target half of the criterion at EPISODES episodes for the same run.
 # Runs until killed, at nice 15 (one single-threaded process, ~2.3 CPU-s per 100 episodes).
 #
-#   benchmarks/greedy_beside.sh WORKDIR [EPISODES (default 100)]
+#   tools/greedy_beside.sh WORKDIR [EPISODES (default 100)]
 set -u
 if [ $# -lt 1 ] || [ ! -f "$1/config.json" ]; then
   echo "usage: $0 WORKDIR [EPISODES] (WORKDIR: a training run with a config.json)" >&2
@@ -22,7 +22,7 @@ while true; do
   if [ -n "$stamp" ] && [ "$stamp" != "$last" ]; then
     sleep 3  # the checkpoint's files land together; policy.npz is written last
     last=$stamp
-    nice -n 15 python benchmarks/greedy_gap.py --workdir "$workdir" --episodes "$episodes" \
+    nice -n 15 python tools/greedy_gap.py --workdir "$workdir" --episodes "$episodes" \
       --modes executed_mean 2>/dev/null |
       awk '/ at step /{s=$4} /^executed_mean/{print s, $3}' | tr -d ',' >> "$workdir.greedy"
   fi

@@ -1,6 +1,6 @@
 """How often DEP alone meets each cell's requirement, per training-target distribution.
 
-  python benchmarks/dep_success.py --steps 100000 --cells baseline_pos_vel_acc_id3,hybrid_pos_vel_acc_id5
+  python tools/dep_success.py --steps 100000 --cells baseline_pos_vel_acc_id3,hybrid_pos_vel_acc_id5
 
 A cell whose requirement DEP never meets gives the learner no success to learn from during the
 paper's DEP-only warm-up. Prints, per cell and distribution, the share of finished episodes

@@ -3,7 +3,7 @@
 # core, then the 200-rollout evaluation. Kept in the repository because the machine's
 # scratch space (and every hand-written copy of this script) has not outlived a session.
 #
-#   benchmarks/train_then_evaluate.sh CORE WORKDIR [agents.train args...]
+#   tools/train_then_evaluate.sh CORE WORKDIR [agents.train args...]
 #
 # A new WORKDIR needs --env/--seed/--preset; an existing one resumes (or, with
 # --set total_steps=N, is extended). Writes WORKDIR.train.log, WORKDIR.eval.log and
