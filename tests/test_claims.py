@@ -159,3 +159,65 @@ def test_tolerances_from_the_pos_agents():
     assert out["agents"] == 2
     assert out["v_tol"] == pytest.approx(0.30) and out["a_tol"] == pytest.approx(3.0)
     assert claims.tolerances(agents[2:]) is None
+
+
+def _table_with(changes):
+    """The paper's Table I as exact samples with some cell values replaced:
+    {(metric, model, requirement, ID): value}."""
+    samples = claims.from_paper_table()
+    for (metric, model, req, index), value in changes.items():
+        samples.cells[(model, req, index)][metric] = np.array([value], float)
+    return samples
+
+
+@pytest.mark.parametrize(
+    "claim_id, changes",
+    [
+        # The headline: hybrid pos_vel_acc no longer leads at ID 4.
+        ("V2", {("v_bell", "baseline", "pos_vel_acc", 4): 0.99}),
+        # A crooked path somewhere.
+        ("P4", {("p_line", "hybrid", "pos", 3): 0.85}),
+        # v_bell falling with ID in every group.
+        (
+            "R2",
+            {
+                ("v_bell", m, q, i): 1.0 - 0.05 * i
+                for m in claims.MODELS
+                for q in ("pos_vel", "pos_vel_acc")
+                for i in claims.IDS
+            },
+        ),
+        # pos wins the triphasic pattern for the hybrid model at three IDs.
+        (
+            "T1",
+            {
+                k: v
+                for i in (2, 3, 4)
+                for k, v in (
+                    (("u_triphasic", "hybrid", "pos", i), 1),
+                    (("u_triphasic", "hybrid", "pos_vel", i), 0),
+                    (("u_triphasic", "hybrid", "pos_vel_acc", i), 0),
+                )
+            },
+        ),
+        # No triphasic pos_vel cell anywhere.
+        (
+            "D6",
+            {("u_triphasic", m, "pos_vel", i): 0 for m in claims.MODELS for i in claims.IDS},
+        ),
+        # One hybrid pos_vel v_bell too low: hybrid is no longer best at 3 of 4 IDs there.
+        ("D2", {("v_bell", "hybrid", "pos_vel", 2): 0.5}),
+    ],
+)
+def test_a_claim_that_holds_on_table_i_fails_when_its_cells_say_otherwise(claim_id, changes):
+    (claim,) = [c for c in claims.CLAIMS if c.id == claim_id]
+    assert claims.judge(claim, claims.from_paper_table()).status == "holds"
+    assert claims.judge(claim, _table_with(changes)).status == "fails"
+
+
+def test_the_r_f_claims_follow_the_tables_r_f():
+    samples = claims.from_paper_table()
+    samples.r_f[("hybrid", "pos_vel")] = 0.85  # below F4's 0.9, and no longer hybrid's best
+    verdicts = {v.claim.id: v.status for v in claims.judge_all(samples)}
+    assert verdicts["F4"] == "fails" and verdicts["F1"] == "fails"
+    assert verdicts["F2"] == "holds"  # optimality principles still leads on average
