@@ -407,7 +407,7 @@ def test_resume_skip_retry_and_failure_report(tmp_path):
     assert [r["cell"] for r in out["results"]] == [done]
     report = (tmp_path / "report.md").read_text()
     assert "InjectedFailure" in report and "did not converge or did not learn" in report
-    assert "## The paper.s claims" in report and "**R4 holds**" in report
+    assert "## The paper's claims" in report and "25 not run" in report  # none learned
     assert "Compute per cell" in report
     assert "act with the deterministic action(s) mean (mean: the Gaussian mean" in report
     with open(tmp_path / "results.csv") as f:
