@@ -37,7 +37,7 @@ def test_a_run_row_states_its_settings_against_the_study_preset(tmp_path):
         300,
         True,
     )
-    assert row["converged_step"] is None  # not converged: an empty cell in the table
+    assert row["converged_step"] == ""  # not converged: an empty cell in the table
     table = str(tmp_path / "runs.csv")
     runs_table.add(row, table)
     runs_table.add(dict(row, cpu_kind="other CPU"), table)  # the same name replaces its row

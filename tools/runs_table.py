@@ -99,6 +99,13 @@ def describe(workdir, name, cpu_kind, date):
     last = rows[-1] if rows else {}
     evaluation = metrics.get("evaluation") or {}
     converged_cpu = summary.get("converged_cpu_s")
+    converged_step = summary.get("converged_step")
+    if not summary:  # still training (or stopped): the run's own criterion on its log
+        from analysis.drift import converged_step as from_log
+
+        converged_step = from_log(workdir)
+        row = [r for r in rows if converged_step and int(float(r["step"])) == converged_step]
+        converged_cpu = float(row[0]["cpu_s"]) if row and row[0].get("cpu_s") else None
     sequence = metrics.get("u_triphasic_sequence") or {}
     return dict(
         name=name,
@@ -111,7 +118,7 @@ def describe(workdir, name, cpu_kind, date):
         steps=summary.get("steps", last.get("step", "")),
         total_steps=config["config"]["total_steps"],
         finished=bool(summary),
-        converged_step=summary.get("converged_step", ""),
+        converged_step="" if converged_step is None else converged_step,
         cpu_min=_num(float(summary.get("cpu_s", last.get("cpu_s") or "nan")) / 60, 3),
         converged_cpu_min="" if converged_cpu is None else _num(converged_cpu / 60, 3),
         eval_policy_step=metrics.get("policy_steps", ""),
