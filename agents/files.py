@@ -59,6 +59,22 @@ def write_text_atomic(path, text):
         raise
 
 
+def write_npz_atomic(path, arrays, compressed=False):
+    """Writes numpy `arrays` to `path` (.npz) via a unique temporary file, fsync and rename."""
+    import numpy as np  # deferred: the rest of this module needs no numpy
+
+    tmp = temp_path(path, suffix=TMP_SUFFIX + ".npz")
+    try:
+        with open(tmp, "xb") as f:
+            (np.savez_compressed if compressed else np.savez)(f, **arrays)
+            f.flush()
+            os.fsync(f.fileno())
+        replace_durably(tmp, path)
+    except BaseException:
+        _remove_quietly(tmp)
+        raise
+
+
 def write_json_atomic(path, data, **dump_kwargs):
     """`json.dumps(data, indent=1, **dump_kwargs)` written with `write_text_atomic`: the one
     atomic JSON writer of the project."""

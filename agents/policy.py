@@ -49,17 +49,7 @@ def save_policy(path, trainer):
         arrays[f"hidden_{i}_w"], arrays[f"hidden_{i}_b"] = w, b
     for head in ("mean", "std"):
         arrays[f"{head}_w"], arrays[f"{head}_b"] = actor[head]
-    tmp = files.temp_path(path, suffix=files.TMP_SUFFIX + ".npz")
-    try:
-        with open(tmp, "xb") as f:
-            np.savez(f, **arrays)
-            f.flush()
-            os.fsync(f.fileno())
-        files.replace_durably(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-        raise
+    files.write_npz_atomic(path, arrays)
 
 
 class LoadedPolicy:

@@ -23,8 +23,10 @@ ID is a positive pooled slope with each model x requirement's own mean removed; 
 triphasic when most of its seeds are.
 """
 
+import contextlib
 import dataclasses
 import math
+import warnings
 from typing import Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
@@ -120,14 +122,12 @@ def from_results(results: Sequence[Mapping]) -> Samples:
         c = arm_suite.parse_name(r["cell"])
         key = (c["model"], c["requirement"], int(c["index_of_difficulty"]))
         n[key] = n.get(key, 0) + 1
+        cell = per.setdefault(key, {})
         for metric, value in _metric_values(r.get("metrics") or {}).items():
+            values = cell.setdefault(metric, [])  # a metric undefined in every seed: empty
             if math.isfinite(value):
-                per.setdefault(key, {}).setdefault(metric, []).append(value)
-            else:
-                per.setdefault(key, {}).setdefault(metric, [])
+                values.append(value)
     cells = {k: {m: np.asarray(v, float) for m, v in ms.items()} for k, ms in per.items()}
-    for key in n:
-        cells.setdefault(key, {})
     return Samples(cells, n)
 
 
@@ -225,21 +225,16 @@ def replicate_view(samples: Samples, rng, size, seeds=None) -> Tuple[View, List[
 def _best(values: Dict[str, np.ndarray]) -> Dict[str, np.ndarray]:
     """{name: (R,) bool} whether each option is best (within TIE) where defined."""
     stacked = np.stack(list(values.values()))  # (K, R)
-    with np.errstate(invalid="ignore"), _quiet():
-        top = np.nanmax(np.where(np.isfinite(stacked), stacked, -np.inf), axis=0)
+    top = np.max(np.where(np.isfinite(stacked), stacked, -np.inf), axis=0)
     return {k: np.isfinite(v) & (v >= top - TIE) for k, v in values.items()}
 
 
-class _quiet:
-    def __enter__(self):
-        import warnings
-
-        self._w = warnings.catch_warnings()
-        self._w.__enter__()
+@contextlib.contextmanager
+def _quiet():
+    """numpy's RuntimeWarnings off (the mean of a metric undefined at every ID is NaN)."""
+    with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-
-    def __exit__(self, *exc):
-        self._w.__exit__(*exc)
+        yield
 
 
 def _need_ids(view, metric, model, reqs, at_least=MAJORITY) -> List[int]:

@@ -14,11 +14,12 @@ convergence step (`--after_convergence`):
 """
 
 import csv
+import io
 import math
 import os
 from typing import Dict, List, Optional, Sequence
 
-from agents.files import read_json
+from agents.files import read_json, write_text_atomic
 
 DRIFT_FILE = "drift.csv"
 COLUMNS = (
@@ -138,13 +139,12 @@ def write_drift(workdir, rows) -> str:
     path = os.path.join(workdir, DRIFT_FILE)
     merged = {(int(r["step"]), r["action"]): r for r in read_drift(workdir)}
     merged.update({(int(r["step"]), r["action"]): r for r in rows})
-    tmp = path + ".tmp"
-    with open(tmp, "w", newline="") as f:
-        writer = csv.DictWriter(f, COLUMNS)
-        writer.writeheader()
-        for key in sorted(merged):
-            writer.writerow({k: _cell(merged[key].get(k)) for k in COLUMNS})
-    os.replace(tmp, path)
+    text = io.StringIO()
+    writer = csv.DictWriter(text, COLUMNS)
+    writer.writeheader()
+    for key in sorted(merged):
+        writer.writerow({k: _cell(merged[key].get(k)) for k in COLUMNS})
+    write_text_atomic(path, text.getvalue())
     return path
 
 

@@ -43,7 +43,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 import numpy as np  # noqa: E402
 
 import arm_suite  # noqa: E402
-from agents.files import to_json_types, write_json_atomic  # noqa: E402
+from agents.files import to_json_types, write_json_atomic, write_npz_atomic  # noqa: E402
 from agents.mpo.acting import GREEDY_ACTIONS  # noqa: E402
 from analysis import figures, metrics, preprocessing, table  # noqa: E402
 from analysis import rollouts as rollouts_lib  # noqa: E402
@@ -102,9 +102,7 @@ def write_profiles(path, arrays, rollouts):
         mean_activation=np.asarray(arrays["mean_activation"], np.float32),
         movement_time=np.asarray(rollouts.movement_time, np.float32)[success],
     )
-    tmp = path + ".tmp.npz"
-    np.savez_compressed(tmp, **data)
-    os.replace(tmp, path)
+    write_npz_atomic(path, data, compressed=True)
 
 
 def load_profiles(workdir_or_dir) -> Optional[Dict[str, np.ndarray]]:

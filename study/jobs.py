@@ -51,7 +51,7 @@ class Job:
     # (host, pid) of the study driver: a job on the same host stops when the driver dies.
     driver: Optional[Tuple[str, int]] = None
     # A converged job drops its checkpoints (~0.4 GB each, mostly replay) once evaluated
-    # unless this is set; an unconverged one keeps them, since --extend_to trains on from them.
+    # unless this is set; an unconverged one keeps its newest, which --extend_to trains on from.
     keep_checkpoints: bool = False
     # Snapshot steps after convergence (env steps) at which a converged job's policy is also
     # evaluated, deterministic and sampled, into drift.csv (analysis.drift): how far the

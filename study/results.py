@@ -3,12 +3,11 @@
 `publish(workdir, results_dir)` copies what a user of a finished job needs (its settings,
 logs, summary, evaluation and policy: `RESULT_FILES`, ~100 KB) to
 `<results_dir>/<cell>/seed_<s>/`, the layout of the study directory itself, so the folder is
-a study directory of its own: the report reads it (`python -m analysis.report --study_dir
-results`), `agents.load_policy` and `python -m analysis.evaluate --workdir
-results/<cell>/seed_<s>` replay any agent from it.  `restore(results_dir, study_dir)` puts the
-published jobs back into a study directory whose machine was lost, so the runner treats them
-as finished.  `commit(results_dir, paths)` records published jobs in the enclosing git
-repository, one commit per job.
+a study directory of its own: `python -m study --study_dir results --report` writes its report,
+`agents.load_policy` and `python -m analysis.evaluate --workdir results/<cell>/seed_<s>`
+replay any agent from it.  `restore(results_dir, study_dir)` puts the published jobs back into
+a study directory whose machine was lost, so the runner treats them as finished.
+`commit(paths, message)` records published files in the enclosing git repository.
 
 Nothing here imports JAX; only the file layout of agents.train and study.jobs is read.
 """
@@ -35,7 +34,6 @@ RESULT_FILES = (
 (absent for runs trained outside the study) and drift.csv (analysis.drift's snapshot
 evaluations, when made) are skipped when missing."""
 
-OPTIONAL_FILES = ("job.json", "drift.csv")
 REQUIRED_FILES = (
     "config.json",
     "summary.json",

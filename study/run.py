@@ -5,6 +5,7 @@ r"""The factorial study: cells x seeds, each trained then evaluated, and one rep
       --ray_address auto --study_dir /shared/study
   python -m study --cells '*' --seeds 1 --backend population --population_size 24
   python -m study --study_dir runs/study --status   # every job's state, any time
+  python -m study --study_dir results --report      # the report of the finished jobs only
 
 (`arm-study` is the same command.)  While jobs run, the driver
 prints one progress line per running job every minute (step, greedy success, ETA; from each
@@ -364,8 +365,10 @@ def run_study(
     report = write_report(study_dir, results, failures, log=log)
     log(f"report: {report}")
     if results_dir:
-        published = write_report(results_dir, scan_results(results_dir), [], log=lambda m: None)
+        published = report_of(results_dir, log=lambda m: None)
         log(f"report of {results_dir}: {published}")
+        if commit_results:
+            _commit_report(results_dir)
     return dict(
         report=report,
         results=results,
@@ -373,6 +376,28 @@ def run_study(
         ran=[j.name for j in todo],
         skipped=skipped,
     )
+
+
+REPORT_FILES = ("report.md", "report.csv", "table.md", "results.csv")
+"""What analysis.report writes beside the jobs (with figures/)."""
+
+
+def report_of(study_dir, log=print) -> str:
+    """Writes the report of the finished jobs in `study_dir` (a study directory or a results
+    folder) and returns report.md's path; nothing is trained."""
+    return write_report(study_dir, scan_results(study_dir), [], log=log)
+
+
+def _commit_report(results_dir):
+    figures_dir = os.path.join(results_dir, "figures")
+    paths = [os.path.join(results_dir, n) for n in REPORT_FILES]
+    if os.path.isdir(figures_dir):
+        paths += [os.path.join(figures_dir, n) for n in sorted(os.listdir(figures_dir))]
+    try:
+        if results_lib.commit([p for p in paths if os.path.exists(p)], "results: report"):
+            log(f"committed the report of {results_dir}")
+    except results_lib.ResultsError as e:
+        log(f"could not commit the report of {results_dir}: {e}")
 
 
 def _publish(job, study_dir, results_dir, commit):
@@ -424,6 +449,12 @@ def _define_flags():
         False,
         "print every job's state (steps, greedy success, ETA) from --study_dir and exit; "
         "works while a study runs or after it stopped",
+    )
+    flags.DEFINE_bool(
+        "report",
+        False,
+        "write the report of the finished jobs in --study_dir (a study directory or a results "
+        "folder) and exit; nothing is trained",
     )
     flags.DEFINE_multi_string("set", [], "training config override field=value (agents.train)")
     flags.DEFINE_integer("rollouts", 1000, "evaluation rollouts per agent")
@@ -487,6 +518,9 @@ def main(argv=None):
     def body():
         if FLAGS.status:
             print(format_status(study_status(FLAGS.study_dir)))
+            return
+        if FLAGS.report:
+            print(report_of(FLAGS.study_dir))
             return
         try:
             out = run_study(

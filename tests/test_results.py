@@ -40,14 +40,21 @@ def test_published_results_rebuild_a_lost_study_and_its_report(tmp_path):
     assert (results_dir / "study.json").is_file() and (results_dir / "report.md").is_file()
     assert not (published / "checkpoints").exists()
     log = _git(repo, "log", "--format=%s").stdout.split("\n")
-    assert log[0] == f"results: {CELL} seed 0"
-    committed = _git(repo, "show", "--name-only", "--format=", "HEAD").stdout.split()
+    assert log[:2] == ["results: report", f"results: {CELL} seed 0"]
+    assert "results/report.md" in _git(repo, "show", "--name-only", "--format=", "HEAD").stdout
+    committed = _git(repo, "show", "--name-only", "--format=", "HEAD~1").stdout.split()
     assert f"results/{CELL}/seed_0/policy.npz" in committed
     assert f"results/{CELL}/seed_0/evaluation/metrics.json" in committed
     # The published policy is the trained one, loadable from the results folder alone.
     trained, shipped = load_policy(jobs.job_dir(first, CELL, 0)), load_policy(published)
     obs = np.random.default_rng(0).normal(size=(3, shipped.obs_dim)).astype(np.float32)
     np.testing.assert_array_equal(trained(obs), shipped(obs))
+
+    # The results folder's report from its files alone, nothing trained.
+    table = (results_dir / "report.csv").read_text()
+    (results_dir / "report.md").unlink()
+    assert run.report_of(str(results_dir), log=print) == str(results_dir / "report.md")
+    assert (results_dir / "report.csv").read_text() == table
 
     # A new machine: an empty study directory resumes from the results folder, and the job
     # counts as finished (not retrained); the report is the same.

@@ -14,6 +14,7 @@ A row of the same name is replaced.  This script owns the table's format.
 import argparse
 import csv
 import datetime
+import io
 import json
 import os
 import sys
@@ -149,15 +150,16 @@ def read_table(path=TABLE):
 
 
 def add(row, path=TABLE):
+    from agents.files import write_text_atomic
+
     rows = [r for r in read_table(path) if r["name"] != row["name"]] + [row]
     os.makedirs(os.path.dirname(path), exist_ok=True)
-    tmp = path + ".tmp"
-    with open(tmp, "w", newline="") as f:
-        writer = csv.DictWriter(f, COLUMNS)
-        writer.writeheader()
-        for r in sorted(rows, key=lambda r: (r["date"], r["name"])):
-            writer.writerow({k: r.get(k, "") for k in COLUMNS})
-    os.replace(tmp, path)
+    text = io.StringIO()
+    writer = csv.DictWriter(text, COLUMNS)
+    writer.writeheader()
+    for r in sorted(rows, key=lambda r: (r["date"], r["name"])):
+        writer.writerow({k: r.get(k, "") for k in COLUMNS})
+    write_text_atomic(path, text.getvalue())
 
 
 def main():
