@@ -1,0 +1,143 @@
+"""One agent's movement at a glance, beside the paper's values for its cell.
+
+Three panels from a run's evaluation (`evaluation/metrics.json` and `evaluation/profiles.npz`,
+which a results folder ships): the mean hand path against the straight start-target line,
+the mean hand speed on normalised time with the Gaussian fitted to it, and the mean muscle
+activations of the three agonist-antagonist pairs (flexor solid, extensor dashed). The title
+line gives the agent's p_line, v_bell, u_triphasic and movement time beside Table I's.
+
+    python -m analysis.agent_card --workdir results/baseline_pos_vel_id2/seed_0 --out card.png
+"""
+
+import os
+import warnings
+from typing import Mapping, Optional
+
+import numpy as np
+from absl import app, flags
+
+import arm_suite
+from analysis import figures, metrics, paper
+from analysis.evaluate import EVALUATION_DIR, load_profiles
+from agents import files
+
+PAIR_COLOURS = {"S": "tab:purple", "B": "tab:green", "E": "tab:blue"}
+
+
+def _fmt(value, digits=2):
+    if value is None or (isinstance(value, float) and not np.isfinite(value)):
+        return "-"
+    return f"{float(value):.{digits}f}"
+
+
+def caption(result: Mapping) -> str:
+    """'p_line 0.99 (paper 0.98) | v_bell - (paper -) | ...' for a metrics.json dict."""
+    cell = (result["requirement"], result["model"], int(result["index_of_difficulty"]))
+    parts = []
+    for metric, digits in (("p_line", 3), ("v_bell", 3), ("u_triphasic", 0)):
+        ours = result.get(metric)
+        theirs = paper.paper_value(metric, *cell)
+        parts.append(f"{metric} {_fmt(ours, digits)} (paper {_fmt(theirs, digits)})")
+    parts.append(f"MT {_fmt(result.get('movement_time'))} s")
+    return " | ".join(parts)
+
+
+def agent_card_figure(result: Mapping, profiles: Mapping, title: Optional[str] = None):
+    """The card's Figure (unsaved).
+
+    Args:
+      result: a metrics.json dict (needs env, model, requirement, index_of_difficulty and the
+        metric values).
+      profiles: profiles.npz arrays: mean_hand_position (P, 3) m, mean_speed (P,) m/s,
+        mean_activation (P, 6) in metrics.MUSCLES order.
+    """
+    fig = figures._new_figure((13.0, 3.9))
+    ax_path, ax_speed, ax_muscle = (fig.add_subplot(1, 3, k + 1) for k in range(3))
+
+    start = figures.to_plot_frame(arm_suite.START_HAND)
+    target = figures.to_plot_frame(arm_suite.EVALUATION_TARGET)
+    path = figures.to_plot_frame(np.asarray(profiles["mean_hand_position"], float))
+    ax_path.plot(path[:, 0], path[:, 1], color="k", lw=2.0, label="mean hand path")
+    ax_path.plot(*zip(start, target), "--", color="tab:green", lw=1.0, label="straight line")
+    radius = arm_suite.tolerance_for_index(int(result["index_of_difficulty"]))
+    ax_path.add_patch(figures.Circle(tuple(target), radius, fill=False, color="tab:red"))
+    ax_path.plot(*start, "o", color="tab:blue", ms=5)
+    ax_path.set_aspect("equal", adjustable="datalim")
+    ax_path.set_xlabel("forward of the shoulder (m)")
+    ax_path.set_ylabel("up from the shoulder (m)")
+    ax_path.legend(fontsize=7, loc="best")
+    ax_path.set_title("hand path (straight, as in humans)", fontsize=9)
+
+    speed = np.asarray(profiles["mean_speed"], float)
+    t = np.linspace(0.0, 1.0, len(speed))
+    ax_speed.plot(t, speed, color="k", lw=2.0, label="mean hand speed")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", metrics.MetricWarning)
+        fit = metrics.fit_gaussian_profile(speed, dt=1.0 / (len(speed) - 1))
+    if fit.valid:
+        window = fit.window_time
+        ax_speed.plot(
+            window, fit.evaluate(window), "--", color="tab:red", label=f"Gaussian, R² {fit.r2:.2f}"
+        )
+    else:
+        ax_speed.text(0.03, 0.92, f"no bell fit: {fit.reason}", transform=ax_speed.transAxes)
+    ax_speed.set_xlabel("normalised time")
+    ax_speed.set_ylabel("hand speed (m/s)")
+    ax_speed.legend(fontsize=7, loc="upper right")
+    ax_speed.set_title("speed profile (bell-shaped, as in humans)", fontsize=9)
+
+    activation = np.asarray(profiles["mean_activation"], float)
+    column = {m: i for i, m in enumerate(metrics.MUSCLES)}
+    sequences = result.get("u_triphasic_sequence") or {}
+    for pair, (flexor, extensor) in metrics.PAIRS.items():
+        colour = PAIR_COLOURS.get(pair, "0.3")
+        label = f"{pair}: {sequences.get(pair, '?')}"
+        ax_muscle.plot(t, activation[:, column[flexor]], color=colour, lw=1.5, label=label)
+        ax_muscle.plot(t, activation[:, column[extensor]], "--", color=colour, lw=1.2)
+    ax_muscle.set_xlabel("normalised time")
+    ax_muscle.set_ylabel("activation (flexor solid, extensor dashed)")
+    ax_muscle.legend(fontsize=7, loc="upper right")
+    ax_muscle.set_title("muscle pairs (triphasic F-E-F, as in humans)", fontsize=9)
+
+    fig.suptitle((title or result["env"]) + "\n" + caption(result), fontsize=9)
+    fig.tight_layout()
+    return fig
+
+
+def write_card(workdir, out, title=None) -> str:
+    """Draws the card of the run at `workdir` (its evaluation/ files) into PNG `out`."""
+    metrics_path = os.path.join(workdir, EVALUATION_DIR, "metrics.json")
+    result = files.read_json(metrics_path)
+    profiles = load_profiles(workdir)
+    missing = [
+        name
+        for name, value in (("metrics.json", result), ("profiles.npz", profiles))
+        if value is None
+    ]
+    if missing:
+        raise ValueError(
+            f"{workdir} has no readable {' or '.join(missing)} in {EVALUATION_DIR}/: evaluate "
+            f"it first (python -m analysis.evaluate --workdir {workdir})"
+        )
+    os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
+    return str(figures._save(agent_card_figure(result, profiles, title), out))
+
+
+_WORKDIR = flags.DEFINE_string("workdir", None, "a run's workdir with evaluation/ files")
+_OUT = flags.DEFINE_string("out", None, "the PNG to write (default <workdir>/agent_card.png)")
+_TITLE = flags.DEFINE_string("title", None, "a title line (default the cell's name)")
+
+
+def main(argv):
+    del argv
+    if not _WORKDIR.value:
+        raise app.UsageError("--workdir is required: a run's folder with evaluation/ files")
+    out = _OUT.value or os.path.join(_WORKDIR.value, "agent_card.png")
+    try:
+        print(write_card(_WORKDIR.value, out, _TITLE.value))
+    except ValueError as error:
+        raise app.UsageError(str(error)) from None
+
+
+if __name__ == "__main__":
+    app.run(main)

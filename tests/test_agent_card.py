@@ -1,0 +1,81 @@
+"""The agent card: one agent's evaluation drawn beside the paper's values for its cell."""
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+import arm_suite
+from analysis import agent_card, paper
+from analysis.evaluate import write_profiles
+
+
+class _Rollouts:
+    success = np.array([True, True, False])
+    movement_time = np.array([0.30, 0.32, 0.0])
+
+
+def _evaluated_run(root, p_line=0.987):
+    P = 100
+    s = np.linspace(0.0, 1.0, P)[:, None]
+    start = np.asarray(tuple(arm_suite.START_HAND) + (0.0,))[:3]
+    target = np.asarray(arm_suite.EVALUATION_TARGET)
+    path = start + s * (target - start)
+    t = np.linspace(0.0, 1.0, P)
+    speed = 2.0 * np.exp(-0.5 * ((t - 0.5) / 0.15) ** 2)
+    activation = np.tile(0.1 + 0.5 * t[:, None] * (1 - t[:, None]), (1, 6))
+    evaluation = os.path.join(root, "evaluation")
+    os.makedirs(evaluation)
+    write_profiles(
+        os.path.join(evaluation, "profiles.npz"),
+        dict(mean_hand_position=path, mean_speed=speed, mean_activation=activation),
+        _Rollouts,
+    )
+    result = dict(
+        env="hybrid_pos_vel_id3",
+        model="hybrid",
+        requirement="pos_vel",
+        index_of_difficulty=3,
+        p_line=p_line,
+        v_bell=0.912,
+        u_triphasic=1,
+        movement_time=0.31,
+        u_triphasic_sequence={"S": "F-E", "B": "F-E", "E": "F-E-F"},
+    )
+    with open(os.path.join(evaluation, "metrics.json"), "w") as f:
+        json.dump(result, f)
+    return result
+
+
+def test_caption_puts_the_agent_beside_table_one():
+    result = dict(
+        env="hybrid_pos_vel_id3",
+        model="hybrid",
+        requirement="pos_vel",
+        index_of_difficulty=3,
+        p_line=0.9871,
+        v_bell=None,
+        u_triphasic=0,
+        movement_time=0.4,
+    )
+    text = agent_card.caption(result)
+    theirs = paper.paper_value("p_line", "pos_vel", "hybrid", 3)
+    assert f"p_line 0.987 (paper {theirs:.3f})" in text
+    assert "v_bell - (paper" in text  # an invalid metric is a dash, not 'None' or 'nan'
+    assert "u_triphasic 0 (paper" in text and "MT 0.40 s" in text
+
+
+def test_card_is_drawn_from_the_shipped_files(tmp_path):
+    _evaluated_run(str(tmp_path))
+    out = agent_card.write_card(str(tmp_path), str(tmp_path / "figs" / "card.png"))
+    with open(out, "rb") as f:
+        assert f.read(8) == b"\x89PNG\r\n\x1a\n"
+    assert os.path.getsize(out) > 20_000  # three drawn panels, not an empty canvas
+
+
+def test_a_run_without_profiles_says_what_is_missing_and_how_to_make_it(tmp_path):
+    _evaluated_run(str(tmp_path))
+    os.remove(tmp_path / "evaluation" / "profiles.npz")
+    with pytest.raises(ValueError, match=r"profiles\.npz.*analysis\.evaluate --workdir"):
+        agent_card.write_card(str(tmp_path), str(tmp_path / "card.png"))
