@@ -104,11 +104,12 @@ def agent_card_figure(result: Mapping, profiles: Mapping, title: Optional[str] =
     return fig
 
 
-def write_card(workdir, out, title=None) -> str:
-    """Draws the card of the run at `workdir` (its evaluation/ files) into PNG `out`."""
-    metrics_path = os.path.join(workdir, EVALUATION_DIR, "metrics.json")
-    result = files.read_json(metrics_path)
-    profiles = load_profiles(workdir)
+def write_card(workdir, out, title=None, evaluation=EVALUATION_DIR) -> str:
+    """Draws the card of the run at `workdir` into PNG `out`, from its `evaluation` folder
+    (default evaluation/; e.g. evaluation_policy_3000000 for a snapshot's)."""
+    folder = os.path.join(workdir, evaluation)
+    result = files.read_json(os.path.join(folder, "metrics.json"))
+    profiles = load_profiles(folder)
     missing = [
         name
         for name, value in (("metrics.json", result), ("profiles.npz", profiles))
@@ -116,7 +117,7 @@ def write_card(workdir, out, title=None) -> str:
     ]
     if missing:
         raise ValueError(
-            f"{workdir} has no readable {' or '.join(missing)} in {EVALUATION_DIR}/: evaluate "
+            f"{workdir} has no readable {' or '.join(missing)} in {evaluation}/: evaluate "
             f"it first (python -m analysis.evaluate --workdir {workdir})"
         )
     os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
@@ -126,6 +127,9 @@ def write_card(workdir, out, title=None) -> str:
 _WORKDIR = flags.DEFINE_string("workdir", None, "a run's workdir with evaluation/ files")
 _OUT = flags.DEFINE_string("out", None, "the PNG to write (default <workdir>/agent_card.png)")
 _TITLE = flags.DEFINE_string("title", None, "a title line (default the cell's name)")
+_EVALUATION = flags.DEFINE_string(
+    "evaluation", EVALUATION_DIR, "the evaluation folder in the workdir to draw"
+)
 
 
 def main(argv):
@@ -134,7 +138,7 @@ def main(argv):
         raise app.UsageError("--workdir is required: a run's folder with evaluation/ files")
     out = _OUT.value or os.path.join(_WORKDIR.value, "agent_card.png")
     try:
-        print(write_card(_WORKDIR.value, out, _TITLE.value))
+        print(write_card(_WORKDIR.value, out, _TITLE.value, _EVALUATION.value))
     except ValueError as error:
         raise app.UsageError(str(error)) from None
 
