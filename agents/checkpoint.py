@@ -18,10 +18,10 @@ import numpy as np
 
 from agents import files
 
-# 2: adds the in-flight episodes, evaluation environments and replay sampling state (exact
-# resume, agents.loop.Trainer.load_state). Version 1 still loads: its episodes restart.
+# 2: the training state with the in-flight episodes, evaluation environments and replay
+# sampling state (exact resume, agents.loop.Trainer.load_state). The only version this code
+# reads.
 FORMAT_VERSION = 2
-READABLE_VERSIONS = (1, 2)
 TMP_PREFIX = ".step_"  # temporary directories of checkpoints being written
 
 
@@ -197,9 +197,9 @@ def load(path):
             arrays = {k: data[k] for k in data.files}
     except (OSError, ValueError, zipfile.BadZipFile, json.JSONDecodeError, EOFError) as e:
         raise CheckpointError(f"checkpoint {path} is corrupted or truncated ({e})") from e
-    if meta.get("format_version") not in READABLE_VERSIONS:
+    if meta.get("format_version") != FORMAT_VERSION:
         raise CheckpointError(
             f"checkpoint {path} has format version {meta.get('format_version')},"
-            f" this code reads versions {', '.join(map(str, READABLE_VERSIONS))}"
+            f" this code reads version {FORMAT_VERSION} only"
         )
     return arrays, meta

@@ -384,11 +384,10 @@ class Trainer:
     def load_state(self, arrays, meta):
         """Restores a checkpoint written by `state_arrays`/`state_meta` of the same config.
 
-        Sets `resume_exact`: True when the run goes on as if never interrupted, i.e. the
-        checkpoint holds the in-flight episodes (format 2) and replaying them reproduced the
-        saved observations, DEP sensor readings and environment random states bit for bit.
-        Older checkpoints restart every episode (`resume_exact` False); `resume_problem` then
-        says why.
+        Sets `resume_exact`: True when the run goes on as if never interrupted, i.e.
+        replaying the checkpoint's in-flight episodes reproduced the saved observations, DEP
+        sensor readings and environment random states bit for bit; otherwise
+        `resume_problem` says what differed (the run goes on from the replayed state).
         """
         self.learner = ckpt.arrays_to_tree("learner", arrays, self.learner)
         for name, part in self._parts():
@@ -402,24 +401,15 @@ class Trainer:
         self.rng.bit_generator.state = meta["rng"]
         self._actor = acting.numpy_actor_params(self.learner)
         env_states = [_random_state_from_json(s) for s in meta["env_random_states"]]
-        if "episodes/commands" in arrays:
-            self.resume_problem = self._load_episodes(arrays, meta, env_states)
-        else:
-            self.resume_problem = (
-                f"the checkpoint has format version {meta.get('format_version')}, which does not "
-                "hold the in-flight episodes, the evaluation environments or the replay's "
-                "sampling state: episodes restart"
-            )
-            for env, state in zip(self.envs, env_states):
-                environments.random_state(env).set_state(state)
-            self._reset_all()
+        self.resume_problem = self._load_episodes(arrays, meta, env_states)
         self.resume_exact = self.resume_problem is None
-        # A checkpoint without a resume record comes from a version that kept none.
-        self.resumes = int(meta.get("resumes", 0)) + 1
-        self.resumes_exact = bool(meta.get("resumes_exact", False)) and self.resume_exact
+        self.resumes = int(meta["resumes"]) + 1
+        self.resumes_exact = bool(meta["resumes_exact"]) and self.resume_exact
 
     def _load_episodes(self, arrays, meta, env_states):
-        """The format-2 part of `load_state`; returns None if the replay was exact, else why."""
+        """The in-flight part of `load_state`: metrics, replay sampling state, finished
+        episodes not yet logged, evaluation environments, and the training environments'
+        episodes replayed; returns None if the replay was exact, else what differed."""
         self.metrics = {k: float(v) for k, v in meta["metrics"].items()}
         self.replay.rng.bit_generator.state = meta["replay_rng"]
         self._finished = [(float(r), bool(s), int(n)) for r, s, n in meta["finished_episodes"]]

@@ -26,7 +26,6 @@ from agents import train as train_lib
 from agents.loop import Trainer
 from agents.presets import get_preset
 from tests.test_kill_safety import _train_cmd
-from tests.test_training import _Killed
 
 # Timing columns of log.csv: the only ones a resume may change.
 TIMING_COLUMNS = (
@@ -139,55 +138,22 @@ def test_trainer_restored_from_a_checkpoint_goes_on_exactly(tmp_path, env, hinds
     assert original.evaluations == restored.evaluations
 
 
-def _downgrade_to_format_1(path):
-    """Rewrites checkpoint `path` as the previous version wrote it (no in-flight episodes,
-    evaluation environments, replay sampling state or resume record)."""
-    arrays, meta = ckpt.load(path)
-    arrays = {k: v for k, v in arrays.items() if not k.startswith("episodes/")}
-    for key in (
-        "metrics",
-        "replay_rng",
-        "episode_start_random_states",
-        "evaluation_env_random_states",
-        "finished_episodes",
-        "resumes",
-        "resumes_exact",
-    ):
-        del meta[key]
+def test_a_checkpoint_of_another_format_version_is_refused_naming_the_readable_one(tmp_path):
+    directory = str(tmp_path / "checkpoints")
+    ckpt.save(directory, 500, {"x": np.zeros(3)}, {"steps": 500})
+    path = os.path.join(directory, "step_500")
+    with open(os.path.join(path, "meta.json")) as f:
+        meta = json.load(f)
     meta["format_version"] = 1
-    os.remove(os.path.join(path, "arrays.npz"))
-    np.savez(os.path.join(path, "arrays.npz"), **arrays)
     with open(os.path.join(path, "meta.json"), "w") as f:
         json.dump(meta, f)
-
-
-def test_format_1_checkpoint_still_resumes_with_a_warning_and_the_record_says_so(tmp_path, capsys):
-    workdir = str(tmp_path / "run")
-    overrides = ["total_steps=1000", "eval_every=500", "checkpoint_every=500"]
-
-    def kill_after_first_checkpoint(trainer):
-        if trainer.steps >= 500:
-            raise _Killed
-
-    with pytest.raises(_Killed):
-        train_lib.train(
-            workdir,
-            env="baseline_pos_id2",
-            preset="tiny",
-            overrides=overrides,
-            progress=False,
-            on_iteration=kill_after_first_checkpoint,
-        )
-    _downgrade_to_format_1(os.path.join(workdir, "checkpoints", "step_500"))
-    capsys.readouterr()
-    summary = train_lib.train(workdir, progress=False)
-    err = capsys.readouterr().err
-    assert "is not exact" in err and "format version 1" in err
-    assert summary["steps"] == 1000
-    assert (summary["resumes"], summary["resumes_exact"]) == (1, False)
-    # The record survives the next resume: it is carried by every later checkpoint.
-    _, meta = ckpt.load(os.path.join(workdir, "checkpoints", "step_1000"))
-    assert (meta["format_version"], meta["resumes"], meta["resumes_exact"]) == (2, 1, False)
+    message = "has format version 1, this code reads version 2 only"
+    with pytest.raises(ckpt.CheckpointError, match=message):
+        ckpt.load(path)
+    # Not taken for a damaged checkpoint: an older one would not help, and this one is kept.
+    with pytest.raises(ckpt.CheckpointError, match=message):
+        ckpt.restore(directory)
+    assert os.path.isdir(path)
 
 
 # ---------------------------------------------------------------------------- end to end
