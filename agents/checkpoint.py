@@ -13,7 +13,6 @@ import shutil
 import tempfile
 import zipfile
 
-import jax
 import numpy as np
 
 from agents import files
@@ -31,12 +30,16 @@ class CheckpointError(RuntimeError):
 
 def tree_to_arrays(prefix, tree):
     """Flattens a pytree into {'<prefix>/<path>': np.ndarray}."""
+    import jax  # deferred: readers of run files (agents.workdir, the study) import no JAX
+
     leaves = jax.tree_util.tree_flatten_with_path(tree)[0]
     return {f"{prefix}/{jax.tree_util.keystr(path)}": np.asarray(leaf) for path, leaf in leaves}
 
 
 def arrays_to_tree(prefix, arrays, template):
     """Inverse of `tree_to_arrays`, shaped like `template`; checks every leaf's shape/dtype."""
+    import jax  # deferred, as in tree_to_arrays
+
     paths, treedef = jax.tree_util.tree_flatten_with_path(template)
     leaves = []
     for path, like in paths:

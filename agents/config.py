@@ -58,7 +58,7 @@ class TrainConfig:
 
     def __post_init__(self):
         # Every field is checked here, with its valid range in the message: a bad value fails
-        # before a run writes anything (agents.train), not hours later.
+        # before a run writes anything (agents.workdir.resolve), not hours later.
         if not isinstance(self.mpo, MPOConfig) or not isinstance(self.dep, DEPConfig):
             raise ValueError("TrainConfig.mpo and .dep must be MPOConfig and DEPConfig")
         if not isinstance(self.use_dep, bool):

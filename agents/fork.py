@@ -20,7 +20,7 @@ from absl import flags
 from agents import checkpoint as ckpt
 from agents import cli
 from agents import files
-from agents import train as train_lib
+from agents import workdir as workdir_lib
 from agents.config import apply_overrides, describe_fields
 from agents.loop import Trainer
 from agents.presets import PRESETS
@@ -36,13 +36,13 @@ def fork(source, destination, step=None, overrides=()):
     (ValueError) and leaves nothing behind. The fork appears at `destination` in one rename,
     complete or not at all.
     """
-    if not os.path.exists(os.path.join(source, "config.json")):
+    if not os.path.exists(os.path.join(source, workdir_lib.CONFIG_FILE)):
         raise ValueError(f"{source} holds no run (no config.json): give a run's workdir as source")
     if os.path.exists(destination) and os.listdir(destination):
         raise ValueError(f"{destination} exists and is not empty: give a new workdir to fork into")
-    env, seed, preset, saved_overrides, config = train_lib.resolve_run(source)
+    env, seed, preset, saved_overrides, config = workdir_lib.resolve_run(source)
     new_config = apply_overrides(config, list(overrides))
-    checkpoints = os.path.join(source, "checkpoints")
+    checkpoints = os.path.join(source, workdir_lib.CHECKPOINT_DIR)
     steps = sorted(ckpt.saved_steps(checkpoints))
     if not steps:
         raise ValueError(f"{source} has no checkpoint to fork from")
@@ -59,7 +59,7 @@ def fork(source, destination, step=None, overrides=()):
     tmp = tempfile.mkdtemp(prefix=".fork.", dir=parent)
     try:
         # Copied first, then checked from the copy: a running source may prune it meanwhile.
-        target = os.path.join(tmp, "checkpoints", f"step_{step}")
+        target = os.path.join(tmp, workdir_lib.CHECKPOINT_DIR, f"step_{step}")
         try:
             shutil.copytree(os.path.join(checkpoints, f"step_{step}"), target)
         except (FileNotFoundError, shutil.Error):
@@ -68,13 +68,12 @@ def fork(source, destination, step=None, overrides=()):
                 "from a newer one"
             ) from None
         _check_resumable(env, seed, new_config, *ckpt.load(target), step)
-        files.write_text_atomic(os.path.join(tmp, "checkpoints", "LATEST"), f"step_{step}")
-        train_lib.write_log(
-            os.path.join(tmp, "log.csv"),
-            train_lib.log_rows_until(os.path.join(source, "log.csv"), step),
+        files.write_text_atomic(
+            os.path.join(tmp, workdir_lib.CHECKPOINT_DIR, "LATEST"), f"step_{step}"
         )
-        files.write_json_atomic(
-            os.path.join(tmp, "config.json"),
+        workdir_lib.write_log(tmp, workdir_lib.log_rows_until(source, step))
+        workdir_lib.write_config(
+            tmp,
             dict(
                 env=env,
                 seed=seed,

@@ -1,13 +1,13 @@
 """The vectorised environment loop: W dm_env environments, one actor, replay, learner.
 
 `Trainer` owns every piece of a run's state and advances it one lockstep iteration (W env
-steps) at a time; `agents.train` decides when to evaluate, log and checkpoint. Its checkpoint
-state (`state_arrays`, `state_meta`) resumes the same run exactly on the same machine: in-flight
-episodes are rebuilt by replaying their commands from the episode's start (see `load_state`). Acting runs in
-numpy (measured: a jitted single-state actor call costs 56-61 us, about one env step of
-60-62 us); learning is one jitted
-`lax.scan` round per update. Environments come from `agents.environments` (arm_suite cells,
-dm_control suite tasks); this module reads only their specs through its `Interface`.
+steps) at a time; `agents.training.TrainingRun` decides when to evaluate, log and checkpoint.
+Its checkpoint state (`state_arrays`, `state_meta`) resumes the same run exactly on the same
+machine: in-flight episodes are rebuilt by replaying their commands from the episode's start
+(see `load_state`). Acting runs in numpy (agents.mpo.acting; measured: a jitted single-state
+actor call costs 56-61 us, about one env step of 60-62 us); learning is one jitted `lax.scan`
+round per update. Environments come from `agents.environments` (arm_suite cells, dm_control
+suite tasks); this module reads only their specs through its `Interface`.
 """
 
 import dataclasses
@@ -25,16 +25,6 @@ from agents.mpo import acting
 from agents.mpo.learning import init_learner, make_update_round, set_normalizer
 from agents.mpo.normalizer import MeanStd
 from agents.replay import Replay
-
-METRIC_KEYS = (
-    "critic_loss",
-    "actor_loss",
-    "temperature",
-    "alpha_mean",
-    "alpha_std",
-    "policy_std",
-    "q_mean",
-)
 
 
 def env_seed(seed, index, for_evaluation=False):
@@ -59,7 +49,7 @@ class Trainer:
 
     def __init__(self, env_name, seed, config: TrainConfig):
         self.environment = environments.get(env_name)
-        if config.time_limit is None:  # the environment's own (agents.train records it)
+        if config.time_limit is None:  # the environment's own (agents.workdir records it)
             config = dataclasses.replace(config, time_limit=self.environment.default_time_limit())
         self.env_name, self.seed, self.config = env_name, int(seed), config
         mpo, w = config.mpo, config.num_envs

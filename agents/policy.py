@@ -1,7 +1,6 @@
 """Trained policies outside training: `save_policy` (called at every checkpoint) and
 `load_policy(workdir)`, a numpy callable for analysis (no JAX needed to act)."""
 
-import json
 import os
 import zipfile
 
@@ -10,8 +9,8 @@ import numpy as np
 from agents import files
 from agents.environments import ActionMap
 from agents.mpo import acting
+from agents.workdir import CONFIG_FILE, POLICY_FILE, load_config
 
-POLICY_FILE = "policy.npz"
 SNAPSHOT_DIR = "snapshots"  # policies kept along the run (TrainConfig.snapshot_every)
 
 
@@ -102,13 +101,13 @@ class LoadedPolicy:
 
 
 def load_policy(workdir, greedy_action=None, step=None):
-    """The latest saved policy of the run in `workdir` (see `agents.train`), or with `step`
+    """The latest saved policy of the run in `workdir` (see `agents.workdir`), or with `step`
     the snapshot kept at that training step (env steps; `snapshot_steps` lists them). Its
     deterministic action is the run's `greedy_action` (runs that predate the setting: 'mean'),
     or `greedy_action` if given."""
     if greedy_action is not None:  # checked here: inside the try below it would read as corruption
         acting.check_greedy_action(greedy_action)
-    config_path = os.path.join(workdir, "config.json")
+    config_path = os.path.join(workdir, CONFIG_FILE)
     if step is None:
         path = os.path.join(workdir, POLICY_FILE)
     else:
@@ -126,11 +125,10 @@ def load_policy(workdir, greedy_action=None, step=None):
     if not os.path.exists(path) or not os.path.exists(config_path):
         raise FileNotFoundError(
             f"{workdir} holds no trained policy ({POLICY_FILE} and "
-            "config.json are written by agents.train at each checkpoint)"
+            f"{CONFIG_FILE} are written by agents.train at each checkpoint)"
         )
     try:
-        with open(config_path) as f:
-            run = json.load(f)
+        run = load_config(workdir)
         env_name, seed = run["env"], run["seed"]
         saved_greedy = run.get("config", {}).get("greedy_action", "mean")
     except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError) as e:

@@ -14,10 +14,11 @@ stacked `LearnerState`s (`make_population_round`): `jax.vmap` of the round on an
 fast as separate processes there and bit-identical to the unbatched round).
 
 Each agent is an `agents.train` run: its workdir gets the same files in the same formats
-(config.json, log.csv, checkpoints/, policy.npz, summary.json) under the same lock
-(agents.files.WorkdirLock), written by the same `agents.train.TrainingRun` bookkeeping and the
-Trainer's own checkpoint state (exact resume included), so `python -m agents.train --workdir W`
-resumes or extends any of them alone, and a population resumes runs that `agents.train` began.
+(agents.workdir: config.json, log.csv, checkpoints/, policy.npz, summary.json) under the same
+lock (agents.files.WorkdirLock), written by the same `agents.training.TrainingRun` bookkeeping
+and the Trainer's own checkpoint state (exact resume included), so `python -m agents.train
+--workdir W` resumes or extends any of them alone, and a population resumes runs that
+`agents.train` began.
 Per agent, the sequence of random draws and updates is that of its single run: with 'map' the
 run is its single run bit for bit, with 'vmap' equal to float32 rounding
 (tests/test_population.py). Agents that finish (step budget, or stop_after_converged) drop
@@ -50,7 +51,8 @@ from agents import checkpoint as ckpt
 from agents import cli
 from agents import environments
 from agents import files
-from agents import train as train_lib
+from agents import training
+from agents import workdir as workdir_lib
 from agents.config import TrainConfig, describe_fields, flat_fields
 from agents.mpo import acting
 from agents.mpo.learning import BATCH_KEYS, make_update_round, set_normalizer
@@ -59,7 +61,7 @@ from agents.presets import PRESETS
 
 @dataclasses.dataclass(frozen=True)
 class Member:
-    """One agent of a population: `agents.train.train`'s arguments for its run."""
+    """One agent of a population: `agents.training.train`'s arguments for its run."""
 
     workdir: str
     env: Optional[str] = None  # None: resume the run in workdir (its config.json)
@@ -296,7 +298,7 @@ def train_population(members, progress=True, on_finished=None, on_failed=None, b
     resolved = []
     for i, m in enumerate(members):
         try:
-            run, _ = train_lib._resolve(os.fspath(m.workdir), m.env, m.seed, m.preset, m.overrides)
+            run, _ = workdir_lib.resolve(os.fspath(m.workdir), m.env, m.seed, m.preset, m.overrides)
             resolved.append((i, run))
         except (ValueError, ckpt.CheckpointError) as e:
             fail(i, e)
@@ -309,7 +311,7 @@ def train_population(members, progress=True, on_finished=None, on_failed=None, b
 
     agents = []
     try:
-        with train_lib.listening_for_stop():
+        with training.listening_for_stop():
             for i, _ in resolved:
                 agent = _open(i, members[i], fail)
                 if agent is None:
@@ -339,7 +341,7 @@ def _open(index, member, fail):
         fail(index, e)
         return None
     try:
-        agent.run = run = train_lib.TrainingRun(
+        agent.run = run = training.TrainingRun(
             workdir,
             member.env,
             member.seed,
@@ -451,12 +453,12 @@ def _train(agents, config, results, progress, on_finished, fail, batching):
             if bar is not None:
                 bar.update(sum(a.trainer.steps - a.before for a in agents))
                 bar.set_postfix(agents=len(agents))
-            signum = train_lib.stop_requested()
+            signum = training.stop_requested()
             if signum is not None:
                 for agent in agents:
                     agent.run.stop()  # a checkpoint of the step reached, once
                 where = ", ".join(f"{a.run.workdir} at step {a.trainer.steps}" for a in agents)
-                raise train_lib.TrainingStopped(
+                raise training.TrainingStopped(
                     f"stopped by signal {signum} after a checkpoint of every agent ({where}); "
                     "rerun the same command to resume",
                     signum,
@@ -527,7 +529,7 @@ def members_from_flags(envs, seeds, workdir_root, workdirs, preset, overrides):
     found = sorted(
         base
         for base, _, names in os.walk(workdir_root)
-        if "config.json" in names and os.path.basename(base).startswith("seed_")
+        if workdir_lib.CONFIG_FILE in names and os.path.basename(base).startswith("seed_")
     )
     if not found:
         raise ValueError(
@@ -584,10 +586,10 @@ def main(argv=None):
         members = members_from_flags(
             FLAGS.env, FLAGS.seed, FLAGS.workdir_root, FLAGS.workdir, FLAGS.preset, FLAGS.set
         )
-        train_lib.install_stop_handlers()
+        training.install_stop_handlers()
         try:
             summaries = train_population(members, progress=FLAGS.progress, batching=FLAGS.batching)
-        except train_lib.TrainingStopped as e:
+        except training.TrainingStopped as e:
             print(f"agents.population: {e}", file=sys.stderr)
             sys.exit(128 + e.signum)  # the shell's convention for "ended by this signal"
         for member, summary in zip(members, summaries):

@@ -19,7 +19,8 @@ import math
 import os
 from typing import Dict, List, Optional, Sequence
 
-from agents.files import read_json, write_text_atomic
+from agents import workdir as workdir_lib
+from agents.files import write_text_atomic
 
 DRIFT_FILE = "drift.csv"
 COLUMNS = (
@@ -42,19 +43,12 @@ COLUMNS = (
 
 
 def converged_step(workdir) -> Optional[int]:
-    """The run's convergence step (summary.json; for a run still training, its log read by the
-    run's own criterion, `agents.train.convergence`), or None."""
-    summary = read_json(os.path.join(workdir, "summary.json")) or {}
+    """The run's convergence step (env steps; summary.json's, or for a run still training its
+    log read by the run's own criterion, `agents.workdir.converged_row`), or None."""
+    summary = workdir_lib.read_summary(workdir) or {}
     if summary.get("converged_step") is not None:
         return int(summary["converged_step"])
-    from agents.train import convergence, read_log
-
-    config = (read_json(os.path.join(workdir, "config.json")) or {}).get("config", {})
-    row = convergence(
-        read_log(os.path.join(workdir, "log.csv")),
-        config.get("converge_success", 0.95),
-        config.get("converge_consecutive", 2),
-    )
+    row = workdir_lib.converged_row(workdir)
     return None if row is None else int(float(row["step"]))
 
 

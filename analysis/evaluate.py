@@ -505,7 +505,7 @@ def evaluate_workdir(
     """Evaluates the policy saved in `workdir` and writes `<workdir>/evaluation/`.
 
     Args:
-      workdir: a training run directory (policy.npz and config.json, see `agents.train`).
+      workdir: a training run directory (policy.npz and config.json, see `agents.workdir`).
       num_rollouts: evaluation rollouts (the paper: 1000).
       deterministic: act with the run's deterministic action (its `greedy_action`: the policy
         mean, or the mean of the executed clipped action); False samples (rng seeded with

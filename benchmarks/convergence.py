@@ -6,7 +6,7 @@
 
 Trains (through `study.run`, local backend: one single-threaded job per core) and
 evaluates every panel job, then prints per cell and seed: whether and when (env steps, wall
-and CPU minutes) the run met the convergence criterion (`agents.train.convergence`), its final
+and CPU minutes) the run met the convergence criterion (`agents.workdir.convergence`), its final
 greedy success on the paper's evaluation target, and p_line / v_bell / u_triphasic beside the
 paper's values. Ends with the full study's cost extrapolated from the panel's per-job CPU time
 (48 cells x 3 seeds on 2 and on 16 cores): an extrapolation, stated as such.
@@ -21,8 +21,8 @@ import numpy as np
 # Runnable from a checkout without installing it, like the other benchmarks.
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 import arm_suite  # noqa: E402
+from agents import workdir as workdir_lib  # noqa: E402
 from agents.files import read_json  # noqa: E402
-from agents.train import convergence, read_log  # noqa: E402
 from analysis import paper  # noqa: E402
 
 PANEL = (
@@ -48,8 +48,8 @@ def _number(value):
 
 def job_row(workdir):
     """One run directory's convergence and metrics as a dict (None where not measured)."""
-    config = read_json(os.path.join(workdir, "config.json")) or {}
-    summary = read_json(os.path.join(workdir, "summary.json")) or {}
+    config = workdir_lib.read_config(workdir) or {}
+    summary = workdir_lib.read_summary(workdir) or {}
     metrics = read_json(os.path.join(workdir, "evaluation", "metrics.json")) or {}
     row = dict(
         workdir=workdir,
@@ -67,9 +67,9 @@ def job_row(workdir):
     )
     for name in METRICS:
         row[name] = _number(metrics.get(name)) if metrics else float("nan")
-    rows = [] if summary else read_log(os.path.join(workdir, "log.csv"))
+    rows = [] if summary else workdir_lib.read_log(workdir)
     if rows:  # still running or killed: read progress from the log
-        done = convergence(rows)
+        done = workdir_lib.convergence(rows)
         last = rows[-1]
         row.update(
             steps=int(float(last["step"])),
@@ -133,8 +133,8 @@ def cell_medians(rows):
     """Per cell: (seeds finished, seeds converged, seeds still running, median CPU minutes to
     convergence over the finished seeds), in the order the cells first appear. A finished seed
     that did not converge counts as never (infinite), so the median is infinite when half or
-    more of a cell's finished seeds did not converge, and NaN when none has finished. The
-    issue's per-cell target is on this median."""
+    more of a cell's finished seeds did not converge, and NaN when none has finished. A
+    cell's CPU-time target is on this median."""
     cells = {}
     for row in rows:
         cells.setdefault(row["cell"], []).append(row)

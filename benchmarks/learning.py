@@ -9,7 +9,6 @@ For a panel of cells and seeds with the convergence criterion use benchmarks/con
 """
 
 import argparse
-import csv
 import os
 import sys
 import time
@@ -17,7 +16,8 @@ import time
 # Runnable from a checkout without installing it, like the other benchmarks.
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 from agents import environments  # noqa: E402
-from agents import train as train_lib  # noqa: E402
+from agents import training  # noqa: E402
+from agents import workdir as workdir_lib  # noqa: E402
 from agents.loop import make_envs, run_greedy_episodes  # noqa: E402
 from agents.policy import load_policy  # noqa: E402
 
@@ -32,7 +32,7 @@ def main():
     parser.add_argument("--set", action="append", default=[], help="config overrides")
     args = parser.parse_args()
     start = time.perf_counter()
-    summary = train_lib.train(
+    summary = training.train(
         args.workdir,
         env=args.env,
         seed=args.seed,
@@ -59,9 +59,8 @@ def main():
         f"(mean episode length {length:.1f} control steps)"
     )
     print("learning curve (step, wall_s, eval_success):")
-    with open(os.path.join(args.workdir, "log.csv")) as f:
-        for row in csv.DictReader(f):
-            print(f"  {row['step']:>8} {float(row['wall_s']):8.0f} {row['eval_success']}")
+    for row in workdir_lib.read_log(args.workdir):
+        print(f"  {row['step']:>8} {float(row['wall_s']):8.0f} {row['eval_success']}")
     print(
         f"aim: >= 90 % within 600 s -> {'met' if success >= 0.9 and summary['wall_s'] <= 600 else 'NOT met'}"
     )

@@ -20,6 +20,7 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import arm_suite  # noqa: E402
+from agents import workdir as workdir_lib  # noqa: E402
 from agents.files import write_json_atomic  # noqa: E402
 from agents.presets import get_preset  # noqa: E402
 from analysis import claims, report  # noqa: E402
@@ -34,13 +35,13 @@ def synthetic_job(workdir, cell, seed, rng):
     index = c["index_of_difficulty"]
     os.makedirs(os.path.join(workdir, "evaluation"), exist_ok=True)
     config = get_preset("protocol").to_dict()
-    write_json_atomic(
-        os.path.join(workdir, "config.json"),
+    workdir_lib.write_config(
+        workdir,
         dict(env=cell, seed=seed, preset="protocol", overrides=[], config=config),
     )
     steps = 2_000_000 + 400_000 * index
-    write_json_atomic(
-        os.path.join(workdir, "summary.json"),
+    workdir_lib.write_summary(
+        workdir,
         dict(
             env=cell,
             seed=seed,

@@ -66,11 +66,11 @@ def main():
     with tempfile.TemporaryDirectory() as tmp:
         workdir = args.workdir
         if workdir is None:
-            from agents import train
+            from agents import training
 
             workdir = os.path.join(tmp, "tiny")
             start = time.perf_counter()
-            train.train(workdir, env=args.env, preset="tiny", progress=False)
+            training.train(workdir, env=args.env, preset="tiny", progress=False)
             print(f"trained a tiny-preset agent in {time.perf_counter() - start:.1f} s")
         policy = agents.load_policy(workdir)
         env_name = policy.env_name

@@ -30,7 +30,7 @@ def _cpu():
 
 def direct(root, cells, preset, rollouts):
     """Train then evaluate each cell in this process, one after the other."""
-    from agents.train import train
+    from agents.training import train
     from analysis.evaluate import evaluate_workdir
 
     for cell in cells:

@@ -8,7 +8,7 @@ no DEP (cartpole has no muscles: uniform random warm-up), 10k warm-up steps, 50 
 every 50 steps (1 update per step), 5-step returns, 256-256 networks; an evaluation of 5 greedy
 episodes every 10k steps (Tonic's test_episodes). Prints the curve (step, wall s, CPU s,
 evaluation return) from log.csv and whether the aim was met. A workdir that holds the run
-resumes it (see agents.train).
+resumes it (see agents.training).
 """
 
 import argparse
@@ -24,7 +24,8 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 # Runnable from a checkout without installing it, like the other benchmarks.
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-from agents import train as train_lib  # noqa: E402
+from agents import training  # noqa: E402
+from agents import workdir as workdir_lib  # noqa: E402
 
 ENV = "dm_control/cartpole-balance"
 TONIC_MPO = [
@@ -55,7 +56,7 @@ def main():
         f"checkpoint_every={max(args.eval_every, 10_000)}",
     ]
     start = time.perf_counter()
-    summary = train_lib.train(
+    summary = training.train(
         args.workdir,
         env=ENV,
         seed=args.seed,
@@ -70,7 +71,7 @@ def main():
     )
     print("learning curve (step, wall_s, cpu_s, eval_return):")
     reached = None
-    for row in train_lib.read_log(os.path.join(args.workdir, "log.csv")):
+    for row in workdir_lib.read_log(args.workdir):
         step, ret = int(row["step"]), float(row["eval_return"])
         print(f"  {step:>8} {float(row['wall_s']):8.0f} {float(row['cpu_s']):8.0f} {ret:8.1f}")
         if reached is None and ret >= AIM_RETURN:

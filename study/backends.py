@@ -104,7 +104,7 @@ def _local_child(conn, job, parent_pid=None):
     os.setpgrp()
     if parent_pid is not None:
         _die_with_parent(parent_pid)
-    from agents.train import install_stop_handlers
+    from agents.training import install_stop_handlers
 
     install_stop_handlers()
     outcome = run_job_captured(job)
@@ -267,7 +267,7 @@ def _population_child(conn, jobs, log_path, parent_pid=None):
     os.setpgrp()  # as _local_child: the driver alone stops it
     if parent_pid is not None:
         _die_with_parent(parent_pid)
-    from agents.train import install_stop_handlers
+    from agents.training import install_stop_handlers
     from study.jobs import _append_log, _Redirect, run_population_jobs
 
     install_stop_handlers()

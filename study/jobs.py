@@ -2,9 +2,10 @@
 
 `run_job(job)` is the job itself, run in a fresh process by every backend (study.backends):
 JAX and fork do not mix, and a fresh process frees the learner's memory.  A job's files live in
-its workdir `<study_dir>/<cell>/seed_<s>` (an agents.train workdir): `evaluation/metrics.json`,
-`job.json`, `job.log` and `progress.json`.  `is_finished`, `load_result` and `scan_results`
-read that state back from the files alone, whichever run (or process) wrote them.
+its workdir `<study_dir>/<cell>/seed_<s>` (a training run's workdir, agents.workdir, with
+`evaluation/metrics.json`, `job.json`, `job.log` and `progress.json` beside the training's
+files).  `is_finished`, `load_result` and `scan_results` read that state back from the files
+alone, whichever run (or process) wrote them.
 
 Nothing here imports JAX or Ray at module level.
 """
@@ -19,6 +20,7 @@ from typing import List, Optional, Tuple
 
 
 import arm_suite  # noqa: E402
+from agents import workdir as workdir_lib  # noqa: E402
 from agents.files import WorkdirLock, read_json, to_json_types, write_json_atomic  # noqa: E402
 from analysis.report import SUMMARY_KEYS  # noqa: E402
 
@@ -78,7 +80,7 @@ def last_lines(text, n=TRACEBACK_LINES):
 
 def checkpoint_step(workdir):
     """Step of the workdir's newest checkpoint (0 when there is none)."""
-    pointer = os.path.join(workdir, "checkpoints", "LATEST")
+    pointer = os.path.join(workdir, workdir_lib.CHECKPOINT_DIR, "LATEST")
     try:
         with open(pointer) as f:
             return int(f.read().strip().split("_")[-1])
@@ -112,7 +114,7 @@ def write_progress(workdir, **fields):
 
 
 def progress_writer(workdir, every=PROGRESS_EVERY_S):
-    """agents.train's on_iteration hook: progress.json with steps, total_steps and the env
+    """agents.training.train's on_iteration hook: progress.json with steps, total_steps and the env
     steps/s since the previous write, at most every `every` s (a clock read otherwise)."""
     last = {"time": None, "steps": 0}
 
@@ -163,7 +165,7 @@ def _check_injected_failure(job):
 
 
 def _run_job_locked(job, start):
-    from agents.train import train
+    from agents.training import train
 
     resumed_from = checkpoint_step(job.workdir)
     t0 = time.perf_counter()
@@ -187,7 +189,7 @@ def evaluate_trained(job, summary, resumed_from, start, train_start):
     resumed from. start, train_start: time.perf_counter() at the job's and at its training's
     start.
     """
-    from agents.train import TrainingStopped, stop_requested
+    from agents.training import TrainingStopped, stop_requested
     from analysis.evaluate import evaluate_workdir
 
     t1 = time.perf_counter()
@@ -269,18 +271,18 @@ def drop_checkpoints(workdir, summary) -> List[str]:
     (policy, logs, evaluation, snapshots) stays.  Returns the removed paths (relative)."""
     from agents import checkpoint as ckpt
 
-    folder = os.path.join(workdir, "checkpoints")
+    folder = os.path.join(workdir, workdir_lib.CHECKPOINT_DIR)
     if not os.path.isdir(folder):
         return []
     if summary and summary.get("converged"):
         shutil.rmtree(folder)
-        return ["checkpoints/"]
+        return [f"{workdir_lib.CHECKPOINT_DIR}/"]
     steps = sorted(ckpt.saved_steps(folder))
     removed = []
     for step in steps[:-1]:
         name = f"step_{step}"
         shutil.rmtree(os.path.join(folder, name))
-        removed.append(f"checkpoints/{name}")
+        removed.append(f"{workdir_lib.CHECKPOINT_DIR}/{name}")
     return removed
 
 
@@ -407,21 +409,16 @@ def job_dir(study_dir, cell, seed):
 
 
 def is_finished(workdir) -> bool:
-    """Training finished (`agents.train.training_finished`: the step budget reached, or
+    """Training finished (`agents.workdir.training_finished`: the step budget reached, or
     stopped early after convergence) and an evaluation of its final policy written (one of an
     earlier policy, e.g. before `agents.train --set total_steps=N` extended the run, does not
     count: the study evaluates the job again)."""
-    summary = read_json(os.path.join(workdir, "summary.json"))
-    config = read_json(os.path.join(workdir, "config.json"))
-    if not summary or not config or evaluated_step(workdir) != summary.get("steps"):
+    summary = workdir_lib.read_summary(workdir)
+    if not summary or evaluated_step(workdir) != summary.get("steps"):
         return False
-    try:
-        from agents.config import TrainConfig
-        from agents.train import training_finished
-
-        return training_finished(summary, TrainConfig.from_dict(config["config"]))
-    except (KeyError, TypeError, ValueError):  # unreadable: the job reruns, agents.train says why
-        return False
+    config = workdir_lib.read_train_config(workdir)
+    # Unreadable: the job reruns, and its training says why.
+    return config is not None and workdir_lib.training_finished(summary, config)
 
 
 def evaluated_step(workdir) -> Optional[int]:
@@ -457,10 +454,10 @@ def extension_budget(workdir, extend_to) -> Optional[int]:
     (config.json) is below N; None when it needs no extension (converged, or budget >= N)."""
     if not extend_to:
         return None
-    summary = read_json(os.path.join(workdir, "summary.json"))
+    summary = workdir_lib.read_summary(workdir)
     if summary and summary.get("converged"):
         return None
-    config = read_json(os.path.join(workdir, "config.json"))
+    config = workdir_lib.read_config(workdir)
     try:
         saved = int(config["config"]["total_steps"])
     except (TypeError, KeyError, ValueError):  # not started (or unreadable: train says why)
@@ -475,7 +472,7 @@ def load_result(workdir) -> Optional[dict]:
     if not is_finished(workdir):
         return None
     result = read_json(os.path.join(workdir, "job.json"))
-    summary = read_json(os.path.join(workdir, "summary.json"))
+    summary = workdir_lib.read_summary(workdir)
     if result is None:  # trained and evaluated outside the study
         result = dict(
             cell=summary["env"],

@@ -9,7 +9,7 @@ replay any agent from it.  `restore(results_dir, study_dir)` puts the published 
 a study directory whose machine was lost, so the runner treats them as finished.
 `commit(paths, message)` records published files in the enclosing git repository.
 
-Nothing here imports JAX; only the file layout of agents.train and study.jobs is read.
+Nothing here imports JAX; only the file layout of agents.workdir and study.jobs is read.
 """
 
 import os
@@ -17,15 +17,16 @@ import shutil
 import subprocess
 from typing import List, Optional
 
-from agents.files import read_json, replace_durably, temp_path
+from agents import workdir as workdir_lib
+from agents.files import replace_durably, temp_path
 from analysis.report import SETTINGS_FILE
 
 RESULT_FILES = (
-    "config.json",
-    "log.csv",
-    "summary.json",
+    workdir_lib.CONFIG_FILE,
+    workdir_lib.LOG_FILE,
+    workdir_lib.SUMMARY_FILE,
     "job.json",
-    "policy.npz",
+    workdir_lib.POLICY_FILE,
     os.path.join("evaluation", "metrics.json"),
     os.path.join("evaluation", "profiles.npz"),
     "drift.csv",
@@ -35,9 +36,9 @@ RESULT_FILES = (
 evaluations, when made) are skipped when missing."""
 
 REQUIRED_FILES = (
-    "config.json",
-    "summary.json",
-    "policy.npz",
+    workdir_lib.CONFIG_FILE,
+    workdir_lib.SUMMARY_FILE,
+    workdir_lib.POLICY_FILE,
     os.path.join("evaluation", "metrics.json"),
 )
 
@@ -58,7 +59,7 @@ def _copy(source, target):
 
 
 def _job_identity(workdir):
-    config = read_json(os.path.join(workdir, "config.json"))
+    config = workdir_lib.read_config(workdir)
     try:
         return config["env"], int(config["seed"])
     except (TypeError, KeyError, ValueError):
@@ -128,9 +129,9 @@ def restore(results_dir, study_dir) -> List[str]:
         _copy(settings, os.path.join(study_dir, SETTINGS_FILE))
     for job in published_jobs(results_dir):
         workdir = os.path.join(study_dir, job)
-        if os.path.exists(os.path.join(workdir, "summary.json")):
+        if os.path.exists(os.path.join(workdir, workdir_lib.SUMMARY_FILE)):
             continue
-        if os.path.isdir(os.path.join(workdir, "checkpoints")):
+        if os.path.isdir(os.path.join(workdir, workdir_lib.CHECKPOINT_DIR)):
             continue
         if os.path.abspath(workdir) == os.path.abspath(os.path.join(results_dir, job)):
             continue

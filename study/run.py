@@ -11,7 +11,7 @@ r"""The factorial study: cells x seeds, each trained then evaluated, and one rep
 prints one progress line per running job every minute (step, greedy success, ETA; from each
 job's progress.json and log.csv).
 
-`--study_dir` holds `<cell>/seed_<s>/` (one agents.train workdir each, with its
+`--study_dir` holds `<cell>/seed_<s>/` (one training workdir each, agents.workdir, with its
 `evaluation/metrics.json`, `job.json` and `job.log`), `study.json` (the study's settings),
 `failures.json` (the jobs that failed in the latest run), `report.md`, `report.csv` (the
 paper-layout table), `results.csv` (one row per cell and seed) and `figures/`.
@@ -265,8 +265,8 @@ def run_study(
             if budget is None and is_finished(workdir):
                 skipped.append(f"{cell}/seed_{seed}")
                 continue
-            # An extension is one more override; agents.train accepts a larger total_steps
-            # for an existing run and refuses every other change.
+            # An extension is one more override: an existing run accepts a larger total_steps
+            # and refuses every other change (agents.workdir.resolve).
             job_overrides = tuple(overrides) + ((f"total_steps={budget}",) if budget else ())
             if budget:
                 extended.append(f"{cell}/seed_{seed}")
@@ -420,9 +420,9 @@ FLAGS = flags.FLAGS
 
 
 def _define_flags():
-    """The CLI's flags, defined by main() only: agents.train and analysis.evaluate define
-    flags of the same names, and job processes import this module (as spawn's __mp_main__)
-    and those."""
+    """The CLI's flags, defined by main() only (see agents.cli.run): job processes import
+    this module (as spawn's __mp_main__) beside other entry points whose flags share names
+    with these (analysis.evaluate's)."""
     if "study_dir" in FLAGS:
         return
     flags.DEFINE_string(

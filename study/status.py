@@ -9,6 +9,7 @@ import time
 from typing import Dict, List, Mapping, Sequence
 
 import arm_suite
+from agents import workdir as workdir_lib
 from agents.files import read_json
 from analysis.report import SETTINGS_FILE, as_float, converged, fmt_num, success_of
 from study import jobs
@@ -24,12 +25,10 @@ def log(message):
 
 
 def _log_rows(workdir) -> List[dict]:
-    """The rows of `<workdir>/log.csv` (agents.train's evaluation log, read by its own reader:
-    a last line cut by a kill mid-append is dropped), [] if none or unreadable."""
-    from agents.train import read_log
-
+    """The rows of the run's log.csv (`agents.workdir.read_log`: a last line cut by a kill
+    mid-append is dropped), [] if none or unreadable."""
     try:
-        return read_log(os.path.join(workdir, "log.csv"))
+        return workdir_lib.read_log(workdir)
     except ValueError:
         return []
 
@@ -60,7 +59,7 @@ def job_progress(workdir, now=None) -> dict:
         eta_s=None,
         eta_is_bound=False,
     )
-    config = read_json(os.path.join(workdir, "config.json")) or {}
+    config = workdir_lib.read_config(workdir) or {}
     try:
         out["total_steps"] = int(config["config"]["total_steps"])
     except (KeyError, TypeError, ValueError):
@@ -72,14 +71,14 @@ def job_progress(workdir, now=None) -> dict:
     rows = _log_rows(workdir)
     row = rows[-1] if rows else {}
     out["eval_step"] = int(float(row["step"])) if row.get("step") else None
-    # Empty in warm-up rows (no update yet, no evaluation: agents.train).
+    # Empty in warm-up rows (no update yet, no evaluation: agents.workdir.LOG_COLUMNS).
     out["eval_success"] = as_float(row.get("eval_success")) if row.get("eval_success") else None
     out["target_success"] = (
         as_float(row.get("target_success")) if row.get("target_success") else None
     )
     out["steps"] = out["eval_step"]
     if is_finished(workdir):
-        summary = read_json(os.path.join(workdir, "summary.json")) or {}
+        summary = workdir_lib.read_summary(workdir) or {}
         out.update(state="finished", steps=summary.get("steps"), age_s=None)
         return out
     progress = read_json(os.path.join(workdir, jobs.PROGRESS_FILE))

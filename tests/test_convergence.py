@@ -8,7 +8,8 @@ import os
 
 import pytest
 
-from agents import train as train_lib
+from agents import training
+from agents import workdir as workdir_lib
 from agents.config import TrainConfig
 
 ENV = "baseline_pos_id2"
@@ -32,11 +33,11 @@ def test_convergence_needs_both_successes_at_consecutive_evaluations():
         _row(500, 1.0, 1.0),  # second in a row: converged here
         _row(600, 1.0, 1.0),
     ]
-    assert train_lib.convergence(rows)["step"] == "500"
-    assert train_lib.convergence(rows, consecutive=1)["step"] == "200"
-    assert train_lib.convergence(rows, consecutive=3)["step"] == "600"
-    assert train_lib.convergence(rows, success=1.0)["step"] == "600"
-    assert train_lib.convergence(rows[:4]) is None
+    assert workdir_lib.convergence(rows)["step"] == "500"
+    assert workdir_lib.convergence(rows, consecutive=1)["step"] == "200"
+    assert workdir_lib.convergence(rows, consecutive=3)["step"] == "600"
+    assert workdir_lib.convergence(rows, success=1.0)["step"] == "600"
+    assert workdir_lib.convergence(rows[:4]) is None
 
 
 def _benchmark(name, folder="benchmarks"):
@@ -78,8 +79,8 @@ def test_convergence_treats_missing_values_as_not_met():
         dict(step="200", eval_success="1.0", target_success=""),
         _row(300, 1.0, 1.0),
     ]
-    assert train_lib.convergence(rows) is None
-    assert train_lib.convergence([_row(1, 1.0, 1.0), _row(2, 1.0, 1.0)])["step"] == "2"
+    assert workdir_lib.convergence(rows) is None
+    assert workdir_lib.convergence([_row(1, 1.0, 1.0), _row(2, 1.0, 1.0)])["step"] == "2"
 
 
 def test_config_rejects_bad_convergence_settings():
@@ -95,16 +96,16 @@ def test_config_rejects_bad_convergence_settings():
 
 def test_training_finished_by_budget_or_early_stop():
     config = TrainConfig(total_steps=1000)
-    assert not train_lib.training_finished(None, config)
-    assert not train_lib.training_finished(dict(steps=500), config)
-    assert train_lib.training_finished(dict(steps=1000), config)
-    assert train_lib.training_finished(dict(steps=500, stopped_early=True), config)
+    assert not workdir_lib.training_finished(None, config)
+    assert not workdir_lib.training_finished(dict(steps=500), config)
+    assert workdir_lib.training_finished(dict(steps=1000), config)
+    assert workdir_lib.training_finished(dict(steps=500, stopped_early=True), config)
 
 
 @pytest.mark.slow
 def test_run_logs_convergence_columns_and_summary(tmp_path):
     workdir = str(tmp_path / "run")
-    summary = train_lib.train(workdir, env=ENV, preset="tiny", progress=False)
+    summary = training.train(workdir, env=ENV, preset="tiny", progress=False)
     rows = _rows(workdir)
     for row in rows:
         assert 0.0 <= float(row["target_success"]) <= 1.0
@@ -120,23 +121,23 @@ def test_stop_after_convergence_ends_the_run_early(tmp_path, monkeypatch):
     # The tiny preset never converges, so the criterion is replaced by one that the first
     # evaluation meets: what is tested is the stopping mechanism, not the criterion.
     monkeypatch.setattr(
-        train_lib, "convergence", lambda rows, success, consecutive: rows[0] if rows else None
+        workdir_lib, "convergence", lambda rows, success, consecutive: rows[0] if rows else None
     )
     workdir = str(tmp_path / "run")
     overrides = ["total_steps=3000", "stop_after_converged=500"]
-    summary = train_lib.train(workdir, env=ENV, preset="tiny", progress=False, overrides=overrides)
+    summary = training.train(workdir, env=ENV, preset="tiny", progress=False, overrides=overrides)
     assert summary["stopped_early"] is True and summary["converged_step"] == 500
     # Converged at the first evaluation (step 500): stops 500 steps later, well before 3000.
     assert summary["steps"] == 1000
-    assert train_lib.training_finished(summary, train_lib.resolve_run(workdir)[4])
+    assert workdir_lib.training_finished(summary, workdir_lib.resolve_run(workdir)[4])
 
 
 @pytest.mark.slow
 def test_extending_a_finished_run_continues_steps_and_log(tmp_path):
     workdir = str(tmp_path / "run")
-    first = train_lib.train(workdir, env=ENV, preset="tiny", progress=False)
+    first = training.train(workdir, env=ENV, preset="tiny", progress=False)
     assert first["steps"] == 1000
-    extended = train_lib.train(workdir, overrides=["total_steps=2000"], progress=False)
+    extended = training.train(workdir, overrides=["total_steps=2000"], progress=False)
     assert extended["steps"] == 2000 and extended["total_steps"] == 2000
     assert extended["updates"] > first["updates"]
     steps = [int(r["step"]) for r in _rows(workdir)]
@@ -145,16 +146,16 @@ def test_extending_a_finished_run_continues_steps_and_log(tmp_path):
         saved = json.load(f)
     assert saved["config"]["total_steps"] == 2000
     # Resuming with --workdir alone now uses the extended budget and changes nothing.
-    assert train_lib.train(workdir, progress=False)["steps"] == 2000
+    assert training.train(workdir, progress=False)["steps"] == 2000
 
 
 @pytest.mark.slow
 def test_extension_refuses_other_changes_and_shorter_budgets(tmp_path):
     workdir = str(tmp_path / "run")
-    train_lib.train(workdir, env=ENV, preset="tiny", progress=False, overrides=["total_steps=500"])
+    training.train(workdir, env=ENV, preset="tiny", progress=False, overrides=["total_steps=500"])
     for bad in (["num_envs=3"], ["total_steps=1000", "mpo.batch_size=16"], ["total_steps=200"]):
         with pytest.raises(ValueError, match="already holds a run with different settings"):
-            train_lib.train(workdir, overrides=bad, progress=False)
+            training.train(workdir, overrides=bad, progress=False)
     assert [int(r["step"]) for r in _rows(workdir)] == [500]
 
 
@@ -177,7 +178,7 @@ def test_compare_runs_reads_cpu_rate_and_convergence_per_run(tmp_path, capsys):
     b = [dict(_row(s, 0.5, 1.0), cpu_s=str(c), train_success="0.4") for s, c in cpu.items()]
     _write_log(str(tmp_path / "a"), a)
     _write_log(str(tmp_path / "b"), b)
-    rows, _ = compare.load(str(tmp_path / "a"))
+    rows = compare.load(str(tmp_path / "a"))
     assert compare.cpu_per_100k(rows, 1_100_000) == pytest.approx(120.0)
     assert compare.cpu_per_100k(rows, 1_300_000) is None  # one learning row: no rate
     compare.main([str(tmp_path / "a"), str(tmp_path / "b")])

@@ -5,7 +5,7 @@ import os
 
 import pytest
 
-from agents import train as train_lib
+from agents import training
 from agents.files import write_json_atomic
 from analysis import drift
 
@@ -15,7 +15,7 @@ ENV = "baseline_pos_id2"
 @pytest.fixture(scope="module")
 def snapshot_run(tmp_path_factory):
     workdir = str(tmp_path_factory.mktemp("drift") / "run")
-    train_lib.train(
+    training.train(
         workdir, env=ENV, preset="tiny", progress=False, overrides=["snapshot_every=500"]
     )
     return workdir

@@ -15,8 +15,8 @@ import pytest
 from dm_env import specs
 
 from agents import environments, load_policy
-from agents import train as train_lib
-from agents.loop import METRIC_KEYS
+from agents import training
+from agents.workdir import METRIC_KEYS
 from agents.mpo.acting import to_env_action
 
 AGENTS_DIR = pathlib.Path(__file__).resolve().parent.parent / "agents"
@@ -24,7 +24,7 @@ AGENTS_DIR = pathlib.Path(__file__).resolve().parent.parent / "agents"
 # log.csv of `python -m agents.train --env baseline_pos_id2 --preset tiny` (seed 0). First
 # recorded with the arm-only loop (commit 9be0792) before the environment adapter existed; the
 # loop columns (steps, updates, episodes, returns, successes, lengths) are still that loop's. The
-# learner columns were re-recorded (session 4) after the Box-Muller sampler of
+# learner columns were re-recorded after the Box-Muller sampler of
 # `agents.mpo.learning.standard_normal` replaced jax.random.normal (other draws, same
 # distribution). Re-record them only for a change that is meant to alter the learner's draws or
 # arithmetic, and say so in the commit. Timing columns are left out.
@@ -112,7 +112,7 @@ def _rows(workdir):
 @pytest.mark.slow
 def test_arm_suite_tiny_run_reproduces_the_arm_only_loop(tmp_path, seed, overrides, expected):
     workdir = str(tmp_path / "arm")
-    train_lib.train(
+    training.train(
         workdir,
         env="baseline_pos_id2",
         seed=seed,
@@ -222,7 +222,7 @@ def test_only_the_adapter_imports_arm_suite():
     # And a dm_control suite run does not load it at all.
     code = (
         "import sys\n"
-        "from agents import environments, loop, train, policy\n"
+        "from agents import environments, loop, policy, train, training, workdir\n"
         "e = environments.get('dm_control/cartpole-balance')\n"
         "e.interface(e.make(0, 1.0))\n"
         "assert 'arm_suite' not in sys.modules, 'arm_suite imported'\n"
@@ -233,7 +233,7 @@ def test_only_the_adapter_imports_arm_suite():
 def test_use_dep_on_an_env_without_a_dep_sensor_fails_before_writing(tmp_path):
     workdir = tmp_path / "cartpole"
     with pytest.raises(ValueError, match="DEP sensor"):
-        train_lib.train(
+        training.train(
             str(workdir),
             env="dm_control/cartpole-balance",
             preset="tiny",
@@ -246,7 +246,7 @@ def test_use_dep_on_an_env_without_a_dep_sensor_fails_before_writing(tmp_path):
 @pytest.mark.slow
 def test_dm_control_cartpole_trains_at_the_tiny_preset(tmp_path):
     workdir = str(tmp_path / "cartpole")
-    summary = train_lib.train(
+    summary = training.train(
         workdir,
         env="dm_control/cartpole-balance",
         preset="tiny",
@@ -304,11 +304,11 @@ def test_the_target_joint_margin_reaches_training_and_evaluation_envs():
 
 
 def test_every_environment_keeps_its_own_episode_length(tmp_path):
-    from agents import train as train_lib
+    from agents import workdir as workdir_lib
 
     def recorded(env, overrides=()):
         workdir = str(tmp_path / env.replace("/", "_") / str(len(overrides)))
-        train_lib.resolve_run(workdir, env=env, preset="paper", overrides=list(overrides))
+        workdir_lib.resolve_run(workdir, env=env, preset="paper", overrides=list(overrides))
         with open(os.path.join(workdir, "config.json")) as f:
             return json.load(f)["config"]["time_limit"]
 

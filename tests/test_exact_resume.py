@@ -1,4 +1,4 @@
-"""Exact resume (issue 12 item 4): a run resumed from a checkpoint is the uninterrupted run.
+"""Exact resume: a run resumed from a checkpoint is the uninterrupted run.
 
 In process: a Trainer restored from a checkpoint of another one steps, learns and evaluates
 exactly as the original goes on to. End to end: a real `agents.train` process SIGKILLed at
@@ -22,7 +22,7 @@ import pytest
 from agents import checkpoint as ckpt
 from agents import environments
 from agents import loop
-from agents import train as train_lib
+from agents import training
 from agents.loop import Trainer
 from agents.presets import get_preset
 from tests.test_kill_safety import _train_cmd
@@ -233,7 +233,7 @@ def _policy(workdir):
 def test_run_sigkilled_at_several_points_and_resumed_is_the_uninterrupted_run(tmp_path):
     # The uninterrupted run in this process: the same program, XLA flags and machine.
     reference = str(tmp_path / "uninterrupted")
-    train_lib.train(reference, env=ENV, preset="tiny", overrides=SETS, progress=False)
+    training.train(reference, env=ENV, preset="tiny", overrides=SETS, progress=False)
 
     workdir = str(tmp_path / "killed")
     for i, kill in enumerate(KILLS):

@@ -7,7 +7,7 @@ import os
 import pytest
 
 from agents import fork as fork_lib
-from agents import train as train_lib
+from agents import training
 
 ENV = "baseline_pos_id2"
 
@@ -25,7 +25,7 @@ def _log(workdir):
 def source(tmp_path_factory):
     """A finished tiny run, checkpoints at steps 500 and 1000."""
     workdir = str(tmp_path_factory.mktemp("fork") / "source")
-    train_lib.train(workdir, env=ENV, preset="tiny", progress=False)
+    training.train(workdir, env=ENV, preset="tiny", progress=False)
     return workdir
 
 
@@ -43,7 +43,7 @@ def test_an_unchanged_fork_continues_exactly_as_the_source_did(source, tmp_path)
     destination = str(tmp_path / "same")
     assert fork_lib.fork(source, destination, step=500) == 500
     assert [r["step"] for r in _log(destination)] == ["500"]
-    summary = train_lib.train(destination, progress=False)
+    summary = training.train(destination, progress=False)
     assert summary["steps"] == 1000
     # The learner columns too: the fork resumed the source's exact state at step 500.
     assert _log(destination) == _log(source)
@@ -65,7 +65,7 @@ def test_a_fork_records_its_changes_and_origin(source, tmp_path):
     assert os.path.samefile(os.path.join(destination, saved["forked_from"]["workdir"]), source)
     assert saved["overrides"][-2:] == ["mpo.hindsight_fraction=0.5", "total_steps=1500"]
     assert saved["config"]["mpo"]["hindsight_fraction"] == 0.5
-    summary = train_lib.train(destination, progress=False)
+    summary = training.train(destination, progress=False)
     assert summary["steps"] == 1500
     assert [r["step"] for r in _log(destination)] == ["500", "1000", "1500"]
     # Same start, other learner: the rows after the fork differ from the source's.

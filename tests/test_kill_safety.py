@@ -1,4 +1,4 @@
-"""Kill- and concurrency-safety of runs (issue 12): the workdir lock, kills at the end-of-run
+"""Kill- and concurrency-safety of runs: the workdir lock, kills at the end-of-run
 save, self-healing checkpoints, validation before any write, jobs that die with the study
 driver. Every process killed here was started here."""
 
@@ -17,7 +17,7 @@ import arm_suite
 from agents import checkpoint as ckpt
 from agents import files
 from agents import load_policy
-from agents import train as train_lib
+from agents import training
 
 ENV = "baseline_pos_id2"
 TINY = ["total_steps=1000", "eval_every=500", "checkpoint_every=500"]
@@ -162,7 +162,7 @@ def test_sigkill_at_end_of_run_save_then_resume_finishes_without_duplicates(tmp_
     if point == "mid_checkpoint":
         assert any(n.startswith(ckpt.TMP_PREFIX) for n in os.listdir(ckpt_dir))
     iterations = []
-    summary = train_lib.train(
+    summary = training.train(
         workdir, progress=False, on_iteration=lambda t: iterations.append(t.steps)
     )
     assert summary["steps"] == 1000
@@ -181,7 +181,7 @@ def test_sigkill_at_end_of_run_save_then_resume_finishes_without_duplicates(tmp_
 @pytest.fixture(scope="module")
 def finished_run(tmp_path_factory):
     workdir = str(tmp_path_factory.mktemp("finished") / "run")
-    train_lib.train(workdir, env=ENV, preset="tiny", progress=False, overrides=TINY)
+    training.train(workdir, env=ENV, preset="tiny", progress=False, overrides=TINY)
     return workdir
 
 
@@ -201,7 +201,7 @@ def test_dangling_latest_and_corrupt_newest_fall_back_to_older_checkpoint(
     os.remove(os.path.join(workdir, "summary.json"))
     shutil.rmtree(os.path.join(workdir, ckpt_dir, "step_1000"))
     seen = []
-    summary = train_lib.train(workdir, progress=False, on_iteration=lambda t: seen.append(t.steps))
+    summary = training.train(workdir, progress=False, on_iteration=lambda t: seen.append(t.steps))
     assert seen[0] == 502 and summary["steps"] == 1000
     assert "names 'step_1000', which does not exist" in capsys.readouterr().err
     assert _steps(workdir) == [500, 1000]
@@ -213,7 +213,7 @@ def test_dangling_latest_and_corrupt_newest_fall_back_to_older_checkpoint(
     with open(arrays, "r+b") as f:
         f.truncate(os.path.getsize(arrays) // 2)
     seen = []
-    train_lib.train(workdir, progress=False, on_iteration=lambda t: seen.append(t.steps))
+    training.train(workdir, progress=False, on_iteration=lambda t: seen.append(t.steps))
     assert seen[0] == 502
     err = capsys.readouterr().err
     assert "corrupted or truncated" in err and "trying an older one" in err
@@ -226,7 +226,7 @@ def test_dangling_latest_and_corrupt_newest_fall_back_to_older_checkpoint(
     os.remove(os.path.join(workdir, ckpt_dir, "LATEST"))
     seen = []
     assert (
-        train_lib.train(workdir, progress=False, on_iteration=lambda t: seen.append(t.steps))[
+        training.train(workdir, progress=False, on_iteration=lambda t: seen.append(t.steps))[
             "steps"
         ]
         == 1000
@@ -242,7 +242,7 @@ def test_run_whose_checkpoints_are_gone_stops_instead_of_restarting(finished_run
     with open(os.path.join(workdir, "log.csv")) as f:
         log_before = f.read()
     with pytest.raises(ckpt.CheckpointError, match="refusing to restart from step 0"):
-        train_lib.train(workdir, progress=False)
+        training.train(workdir, progress=False)
     with open(os.path.join(workdir, "log.csv")) as f:
         assert f.read() == log_before  # nothing rewritten
     assert not os.path.exists(os.path.join(workdir, "checkpoints", "step_0"))
@@ -253,10 +253,10 @@ def test_run_whose_checkpoints_are_gone_stops_instead_of_restarting(finished_run
         def stop(trainer):
             raise KeyboardInterrupt
 
-        train_lib.train(
+        training.train(
             fresh, env=ENV, preset="tiny", progress=False, overrides=TINY, on_iteration=stop
         )
-    assert train_lib.train(fresh, progress=False)["steps"] == 1000
+    assert training.train(fresh, progress=False)["steps"] == 1000
 
 
 @pytest.mark.slow
@@ -287,7 +287,7 @@ def test_sigterm_stops_training_after_a_checkpoint_of_the_current_step(tmp_path)
         raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        train_lib.train(workdir, progress=False, on_iteration=once)
+        training.train(workdir, progress=False, on_iteration=once)
     assert seen == [meta["steps"] + 2]
 
 
@@ -312,7 +312,7 @@ def test_sigterm_stops_training_after_a_checkpoint_of_the_current_step(tmp_path)
 def test_bad_settings_fail_before_anything_is_written(tmp_path, kwargs, message):
     workdir = str(tmp_path / "run")
     with pytest.raises(ValueError, match=message):
-        train_lib.train(workdir, env=ENV, preset="tiny", progress=False, **kwargs)
+        training.train(workdir, env=ENV, preset="tiny", progress=False, **kwargs)
     assert not os.path.exists(workdir)
 
 
@@ -326,13 +326,13 @@ def test_config_json_written_only_once_the_run_is_built(tmp_path, monkeypatch):
     def broken(*args, **kwargs):
         raise BrokenBuild
 
-    monkeypatch.setattr(train_lib, "Trainer", broken)
+    monkeypatch.setattr(training, "Trainer", broken)
     with pytest.raises(BrokenBuild):
-        train_lib.train(workdir, env=ENV, preset="tiny", progress=False, overrides=TINY)
+        training.train(workdir, env=ENV, preset="tiny", progress=False, overrides=TINY)
     assert not os.path.exists(os.path.join(workdir, "config.json"))
     monkeypatch.undo()
     # Fixing the flag and rerunning is not refused as "different settings".
-    summary = train_lib.train(
+    summary = training.train(
         workdir, env=ENV, preset="tiny", progress=False, overrides=TINY + ["num_envs=1"]
     )
     assert summary["steps"] == 1000
@@ -343,14 +343,14 @@ def test_unreadable_run_files_are_named(finished_run, tmp_path):
     with open(os.path.join(workdir, "summary.json"), "w") as f:
         f.write('{"steps": 10')
     with pytest.raises(ckpt.CheckpointError, match="summary.json is unreadable"):
-        train_lib.train(workdir, progress=False)
+        training.train(workdir, progress=False)
 
     workdir = _copy(finished_run, tmp_path / "log")
     os.remove(os.path.join(workdir, "summary.json"))
     with open(os.path.join(workdir, "log.csv"), "a") as f:
         f.write("not-a-step" + "," * 5 + "\n")
     with pytest.raises(ValueError, match="log.csv cannot be read as a training log"):
-        train_lib.train(workdir, progress=False)
+        training.train(workdir, progress=False)
 
     workdir = _copy(finished_run, tmp_path / "policy")
     path = os.path.join(workdir, "policy.npz")
@@ -374,7 +374,7 @@ def test_log_row_cut_by_a_kill_and_leftover_temporaries_are_cleaned_on_start(
     leftovers = ["policy.npz.123.deadbeef.tmp.npz", "config.json.7.0011aabb.tmp"]
     for name in leftovers + ["notes.tmp"]:
         open(os.path.join(workdir, name), "w").close()
-    assert train_lib.train(workdir, progress=False)["steps"] == 1000
+    assert training.train(workdir, progress=False)["steps"] == 1000
     assert _steps(workdir) == [500, 1000]
     assert _temporaries(workdir) == ["notes.tmp"]  # only the names our writers make are removed
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from agents import load_policy
-from agents import train as train_lib
+from agents import training
 from agents.config import TrainConfig
 from agents.mpo import acting
 
@@ -40,7 +40,7 @@ def test_executed_mean_is_the_mean_where_the_clip_never_acts():
 @pytest.mark.slow
 def test_a_runs_greedy_action_is_what_its_loaded_policy_and_evaluations_act_with(tmp_path):
     workdir = str(tmp_path / "run")
-    train_lib.train(
+    training.train(
         workdir,
         env="optimality_principles_pos_id2",
         preset="tiny",
@@ -84,7 +84,7 @@ def test_the_greedy_action_changes_evaluations_only_not_training(tmp_path):
     logs, policies = {}, {}
     for action in ("mean", "executed_mean"):
         workdir = str(tmp_path / action)
-        train_lib.train(
+        training.train(
             workdir,
             env="optimality_principles_pos_id2",
             preset="tiny",
@@ -94,9 +94,10 @@ def test_the_greedy_action_changes_evaluations_only_not_training(tmp_path):
         with open(f"{workdir}/log.csv") as f:
             logs[action] = list(csv.DictReader(f))
         policies[action] = np.load(f"{workdir}/policy.npz")
-    training = ("step", "updates", "episodes", "train_return", "train_success", "critic_loss")
+    training_columns = ("step", "updates", "episodes", "train_return", "train_success")
+    training_columns += ("critic_loss",)
     for a, b in zip(logs["mean"], logs["executed_mean"]):
-        assert [a[k] for k in training] == [b[k] for k in training]
+        assert [a[k] for k in training_columns] == [b[k] for k in training_columns]
     # ...while the evaluations, which act with it, did differ.
     assert any(a["eval_return"] != b["eval_return"] for a, b in zip(*logs.values()))
     for name in policies["mean"].files:

@@ -17,7 +17,7 @@ import pytest
 from agents import checkpoint as ckpt
 from agents import files as files_lib
 from agents import population as pop_lib
-from agents import train as train_lib
+from agents import training
 from agents.population import Member
 from tests.test_kill_safety import _reap, _wait_for
 
@@ -63,7 +63,7 @@ def _assert_same_run(got, want):
 @pytest.mark.slow
 def test_population_of_two_reproduces_two_separate_runs(tmp_path, capsys):
     for env, seed in AGENTS:
-        train_lib.train(tmp_path / "apart" / env, env=env, seed=seed, preset="tiny", progress=False)
+        training.train(tmp_path / "apart" / env, env=env, seed=seed, preset="tiny", progress=False)
     # 'map' (the CPU default): each agent's round is the unbatched one, bit for bit. 'vmap'
     # (the accelerator default): batched matmuls, equal to float32 rounding.
     for batching, exact in (("map", True), ("vmap", False)):
@@ -136,7 +136,7 @@ def test_killed_population_resumes_and_its_runs_go_on_with_agents_train(tmp_path
     exact = pop_lib.default_batching() == "map"
     for (env, seed), w in zip(AGENTS, workdirs):
         apart = str(tmp_path / "apart" / env)
-        train_lib.train(
+        training.train(
             apart, env=env, seed=seed, preset="tiny", overrides=OUT_OF_PHASE, progress=False
         )
         assert [int(r["step"]) for r in _rows(w)] == [250, 500, 750, 1000]  # no duplicates
@@ -148,8 +148,8 @@ def test_killed_population_resumes_and_its_runs_go_on_with_agents_train(tmp_path
 
     # Each run goes on alone with plain agents.train: resumed as finished, then extended.
     for w in workdirs:
-        assert train_lib.train(w, progress=False)["steps"] == 1000
-        extended = train_lib.train(w, overrides=["total_steps=1250"], progress=False)
+        assert training.train(w, progress=False)["steps"] == 1000
+        extended = training.train(w, overrides=["total_steps=1250"], progress=False)
         assert extended["steps"] == 1250
         assert [int(r["step"]) for r in _rows(w)] == [250, 500, 750, 1000, 1250]
 

@@ -230,13 +230,13 @@ def test_evaluate_rollouts_degenerate_inputs():
 
 @pytest.fixture(scope="module")
 def tiny_workdir(tmp_path_factory):
-    """A tiny-preset workdir (agents.train's config.json) holding an untrained actor in the
+    """A tiny-preset workdir (agents.workdir's config.json) holding an untrained actor in the
     policy.npz layout of agents.policy.save_policy (random 16x16 weights: a valid policy that
     never reaches the target). Training it for real takes ~20 s."""
-    from agents import train
+    from agents import workdir as workdir_lib
 
     workdir = str(tmp_path_factory.mktemp("tiny_run"))
-    train.resolve_run(workdir, env="hybrid_pos_vel_id3", preset="tiny")
+    workdir_lib.resolve_run(workdir, env="hybrid_pos_vel_id3", preset="tiny")
     rng = np.random.default_rng(0)
     n = arm_suite.POLICY_SIZE
     arrays = {

@@ -3,7 +3,7 @@
 import importlib.util
 import os
 
-from agents import train as train_lib
+from agents import training
 
 _SPEC = importlib.util.spec_from_file_location(
     "runs_table", os.path.join(os.path.dirname(__file__), "..", "tools", "runs_table.py")
@@ -14,7 +14,7 @@ _SPEC.loader.exec_module(runs_table)
 
 def test_a_run_row_states_its_settings_against_the_study_preset(tmp_path):
     workdir = str(tmp_path / "run")
-    train_lib.train(
+    training.train(
         workdir,
         env="baseline_pos_id2",
         preset="study",

@@ -205,12 +205,12 @@ def _fake_job(
 ):
     """A job directory as a running (or stopped) job leaves it; `log` rows are (step,
     eval_success, target_success) or (..., converged)."""
-    from agents import train
+    from agents import workdir as workdir_lib
 
     workdir = jobs.job_dir(root, cell, 0)
     os.makedirs(workdir)
     overrides = [f"total_steps={total}", *overrides]
-    train.resolve_run(workdir, env=cell, seed=0, preset="tiny", overrides=overrides)
+    workdir_lib.resolve_run(workdir, env=cell, seed=0, preset="tiny", overrides=overrides)
     if log:
         with open(os.path.join(workdir, "log.csv"), "w") as f:
             f.write("step,eval_success,target_success,converged\n")
@@ -261,7 +261,7 @@ def test_eta_of_a_run_that_stops_after_convergence(tmp_path):
 
 
 def test_progress_of_a_job_in_its_warm_up_names_no_greedy_score(tmp_path):
-    # Warm-up rows carry no evaluation (agents.train): empty, not a NaN score.
+    # Warm-up rows carry no evaluation (agents.training): empty, not a NaN score.
     warm = _fake_job(tmp_path, "baseline_pos_id2", 600, log=[(500, "", "")])
     p = status.job_progress(warm)
     assert p["eval_success"] is None and p["target_success"] is None
@@ -370,7 +370,7 @@ class _Killed(Exception):
 
 @pytest.mark.slow
 def test_resume_skip_retry_and_failure_report(tmp_path):
-    from agents.train import train
+    from agents.training import train
 
     done, bad = "baseline_pos_id2", "baseline_pos_vel_id2"
     workdir = jobs.job_dir(tmp_path, done, 0)
@@ -442,7 +442,7 @@ def _steps_logged(workdir):
 
 @pytest.mark.slow
 def test_extend_to_trains_unconverged_jobs_on_and_keeps_their_evaluation(tmp_path):
-    from agents.train import train
+    from agents.training import train
 
     cell = "baseline_pos_id2"
     workdir = jobs.job_dir(tmp_path, cell, 0)
@@ -551,7 +551,7 @@ def test_job_thread_env_keeps_user_settings():
 @pytest.mark.slow
 def test_killed_study_driver_leaves_no_job_process(tmp_path, how):
     """SIGKILL or SIGTERM of the study driver ends its job process, which stops by a checkpoint
-    of the step it reached and frees its workdir (issue 12)."""
+    of the step it reached and frees its workdir."""
     study_dir = str(tmp_path / "study")
     workdir = os.path.join(study_dir, DRIVER_CELL, "seed_0")
     cmd = [

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from agents import checkpoint as ckpt
-from agents import load_policy, policy as policy_lib, train as train_lib
+from agents import load_policy, policy as policy_lib, training
 from agents.config import apply_overrides
 from agents.presets import PRESETS
 
@@ -27,7 +27,7 @@ def _rows(workdir):
 @pytest.mark.slow
 def test_short_run_writes_logs_checkpoint_and_policy(tmp_path):
     workdir = str(tmp_path / "run")
-    summary = train_lib.train(workdir, env=ENV, preset="tiny", progress=False)
+    summary = training.train(workdir, env=ENV, preset="tiny", progress=False)
     assert summary["steps"] == PRESETS["tiny"].total_steps
     rows = _rows(workdir)
     assert [int(r["step"]) for r in rows] == [500, 1000]
@@ -43,13 +43,13 @@ def test_short_run_writes_logs_checkpoint_and_policy(tmp_path):
     sampled = policy(obs, deterministic=False, rng=np.random.default_rng(0))
     assert not np.allclose(sampled, commands)
     # A finished run returns its summary without training again.
-    again = train_lib.train(workdir, progress=False)
+    again = training.train(workdir, progress=False)
     assert again["wall_s"] == summary["wall_s"]
 
 
 def _tiny_run(workdir, seed, overrides):
     """Trains a tiny-preset run of ENV into `workdir`; returns its log rows."""
-    train_lib.train(workdir, env=ENV, seed=seed, preset="tiny", progress=False, overrides=overrides)
+    training.train(workdir, env=ENV, seed=seed, preset="tiny", progress=False, overrides=overrides)
     return _rows(workdir)
 
 
@@ -101,7 +101,7 @@ def test_warm_up_rows_are_not_evaluated_but_a_final_row_is(tmp_path):
         assert row["eval_success"] != "" and row["target_success"] != ""
     # A run that ends in its warm-up still reports a greedy score at its final row.
     workdir = str(tmp_path / "short")
-    summary = train_lib.train(
+    summary = training.train(
         workdir,
         env=ENV,
         preset="tiny",
@@ -128,7 +128,7 @@ def test_resume_after_kill_continues_step_count(tmp_path):
             raise _Killed
 
     with pytest.raises(_Killed):
-        train_lib.train(
+        training.train(
             workdir,
             env=ENV,
             preset="tiny",
@@ -138,7 +138,7 @@ def test_resume_after_kill_continues_step_count(tmp_path):
         )
     assert not os.path.exists(os.path.join(workdir, "summary.json"))
     resumed_from = []
-    summary = train_lib.train(
+    summary = training.train(
         workdir, progress=False, on_iteration=lambda t: resumed_from.append(t.steps)
     )
     assert resumed_from[0] == 1000 + PRESETS["tiny"].num_envs  # lost at most one interval
@@ -186,14 +186,14 @@ def test_sigkill_mid_run_then_resume_with_workdir_alone(tmp_path):
             raise _Killed
 
     with pytest.raises(_Killed):
-        train_lib.train(workdir, progress=False, on_iteration=stop)
+        training.train(workdir, progress=False, on_iteration=stop)
     assert seen[0] == killed_at + PRESETS["tiny"].num_envs
 
 
 @pytest.mark.slow
 def test_corrupted_and_incompatible_checkpoints_raise(tmp_path):
     workdir = str(tmp_path / "run")
-    train_lib.train(
+    training.train(
         workdir,
         env=ENV,
         preset="tiny",
@@ -206,12 +206,12 @@ def test_corrupted_and_incompatible_checkpoints_raise(tmp_path):
     with open(arrays_path, "r+b") as f:
         f.truncate(os.path.getsize(arrays_path) // 2)
     with pytest.raises(ckpt.CheckpointError, match="corrupted"):
-        train_lib.train(workdir, progress=False)
+        training.train(workdir, progress=False)
     # A checkpoint from different network sizes is refused, never silently restarted.
     with open(os.path.join(workdir, "config.json")) as f:
         saved = json.load(f)
     other = str(tmp_path / "other")
-    train_lib.train(
+    training.train(
         other,
         env=ENV,
         preset="tiny",
@@ -222,17 +222,17 @@ def test_corrupted_and_incompatible_checkpoints_raise(tmp_path):
     with open(os.path.join(other, "config.json"), "w") as f:
         json.dump(dict(saved, config=dict(saved["config"], total_steps=1000)), f)
     with pytest.raises(ckpt.CheckpointError, match="shape"):
-        train_lib.train(other, progress=False)
+        training.train(other, progress=False)
 
 
 @pytest.mark.slow
 def test_bad_input_errors(tmp_path):
     with pytest.raises(ValueError, match="give --env"):
-        train_lib.train(str(tmp_path / "empty"), progress=False)
+        training.train(str(tmp_path / "empty"), progress=False)
     with pytest.raises(ValueError, match="unknown environment"):
-        train_lib.train(str(tmp_path / "x"), env="baseline_pos_id9", progress=False)
+        training.train(str(tmp_path / "x"), env="baseline_pos_id9", progress=False)
     with pytest.raises(ValueError, match="unknown preset"):
-        train_lib.train(str(tmp_path / "y"), env=ENV, preset="huge", progress=False)
+        training.train(str(tmp_path / "y"), env=ENV, preset="huge", progress=False)
     with pytest.raises(ValueError, match="valid mpo fields"):
         apply_overrides(PRESETS["tiny"], ["mpo.batchsize=3"])
     with pytest.raises(ValueError, match="cannot parse"):
@@ -240,9 +240,9 @@ def test_bad_input_errors(tmp_path):
     with pytest.raises(ValueError, match="positive integer"):
         apply_overrides(PRESETS["tiny"], ["num_envs=0"])
     workdir = str(tmp_path / "run")
-    train_lib.train(workdir, env=ENV, preset="tiny", progress=False, overrides=["total_steps=500"])
+    training.train(workdir, env=ENV, preset="tiny", progress=False, overrides=["total_steps=500"])
     with pytest.raises(ValueError, match="different settings"):
-        train_lib.train(workdir, env="hybrid_pos_id2", progress=False)
+        training.train(workdir, env="hybrid_pos_id2", progress=False)
     result = subprocess.run(
         [sys.executable, "-m", "agents.train", f"--workdir={tmp_path}/new"],
         capture_output=True,

@@ -10,7 +10,7 @@ RUN is a run directory (a training workdir, or a kept copy under experiments/) h
 log.csv. Prints one line per
 step logged by any of the runs ('-' where a run has no such row or an empty value), then for
 each run the step and CPU minutes at which it met the convergence criterion
-(`agents.train.convergence`, with the thresholds of its own config.json) and its mean CPU
+(`agents.workdir.converged_row`: the thresholds of its own config.json) and its mean CPU
 seconds per 100k steps over the learning phase (steps after `--learning_from`), the per-step
 cost that a lever such as fewer action samples changes.
 """
@@ -21,8 +21,7 @@ import sys
 
 # Runnable from a checkout without installing it, like the other benchmarks.
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-from agents.files import read_json  # noqa: E402
-from agents.train import convergence, read_log  # noqa: E402
+from agents import workdir as workdir_lib  # noqa: E402
 
 DEFAULT_COLUMNS = ("train_success", "eval_success", "target_success")
 
@@ -35,12 +34,12 @@ def _float(value):
 
 
 def load(run):
-    """(rows by step, config dict) of one run; SystemExit naming the run if it has no log."""
-    rows = read_log(os.path.join(run, "log.csv"))
+    """The log rows of one run by step (int env steps); SystemExit naming the run if it has no
+    log."""
+    rows = workdir_lib.read_log(run)
     if not rows:
-        raise SystemExit(f"{run}: no log.csv rows (is it a run directory?)")
-    config = read_json(os.path.join(run, "config.json")) or {}
-    return {int(float(r["step"])): r for r in rows}, config
+        raise SystemExit(f"{run}: no {workdir_lib.LOG_FILE} rows (is it a run directory?)")
+    return {int(float(r["step"])): r for r in rows}
 
 
 def cpu_per_100k(rows, learning_from):
@@ -70,7 +69,7 @@ def main(argv=None):
         parser.error("give two or more run directories to compare")
     logs = [load(run) for run in args.runs]
     columns = [c for c in args.columns.split(",") if c]
-    header = next(iter(logs[0][0].values())).keys()
+    header = next(iter(logs[0].values())).keys()
     unknown = [c for c in columns if c not in header]
     if unknown:
         parser.error(f"unknown columns {unknown}; valid: {', '.join(header)}")
@@ -78,23 +77,18 @@ def main(argv=None):
     for i, run in enumerate(args.runs):
         print(f"[{i}] {run}")
     print("step      " + "  ".join(f"{c}[{i}]" for c in columns for i in range(len(logs))))
-    steps = sorted({s for rows, _ in logs for s in rows if s >= args.start})
+    steps = sorted({s for rows in logs for s in rows if s >= args.start})
     for step in steps:
         cells = []
         for column in columns:
-            for rows, _ in logs:
+            for rows in logs:
                 value = _float(rows.get(step, {}).get(column))
                 width = len(column) + 3
                 cells.append(f"{value:>{width}.3g}" if value is not None else "-".rjust(width))
         print(f"{step:>9} " + "  ".join(cells))
 
-    for i, (rows, config) in enumerate(logs):
-        ordered = [rows[s] for s in sorted(rows)]
-        row = convergence(
-            ordered,
-            success=config.get("converge_success", 0.95),
-            consecutive=config.get("converge_consecutive", 2),
-        )
+    for i, (run, rows) in enumerate(zip(args.runs, logs)):
+        row = workdir_lib.converged_row(run, [rows[s] for s in sorted(rows)])
         rate = cpu_per_100k(rows, args.learning_from)
         rate_text = f"{rate:.1f} CPU-s per 100k learning steps" if rate else "no learning rows"
         if row is None:

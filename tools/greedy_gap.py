@@ -17,7 +17,6 @@ has environment seed `--seed` + i).
 """
 
 import argparse
-import json
 import os
 import sys
 
@@ -26,6 +25,7 @@ import numpy as np
 # Runnable from a checkout without installing it, like the other benchmarks.
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 import agents  # noqa: E402
+from agents import workdir as workdir_lib  # noqa: E402
 import arm_suite  # noqa: E402
 from arm_suite import arm as arm_lib  # noqa: E402
 
@@ -110,8 +110,7 @@ def main():
         if mode not in MODES:
             parser.error(f"--modes: unknown mode {mode!r}; valid: {', '.join(MODES)}")
     policy = agents.load_policy(args.workdir)
-    with open(os.path.join(args.workdir, "config.json")) as f:
-        config = json.load(f)["config"]
+    config = workdir_lib.load_config(args.workdir)["config"]
     targets = dict(
         target_distribution=config["target_distribution"],
         target_joint_margin_deg=config.get("target_joint_margin_deg", 0.0),

@@ -15,7 +15,6 @@ import argparse
 import csv
 import datetime
 import io
-import json
 import os
 import sys
 
@@ -52,14 +51,6 @@ COLUMNS = (
 )
 
 
-def _read_json(path):
-    try:
-        with open(path) as f:
-            return json.load(f)
-    except (OSError, ValueError):
-        return None
-
-
 def settings_vs_study(config):
     """'field=value; ...' where the run's resolved settings differ from today's `study`
     preset (time_limit counted only where it differs from the arm's 3 s)."""
@@ -89,14 +80,15 @@ def _num(value, digits=4):
 
 def describe(workdir, name, cpu_kind, date):
     """The table row of the run in `workdir`."""
-    config = _read_json(os.path.join(workdir, "config.json"))
-    if not config:
-        raise SystemExit(f"{workdir} holds no config.json: not a training run")
-    summary = _read_json(os.path.join(workdir, "summary.json")) or {}
-    metrics = _read_json(os.path.join(workdir, "evaluation", "metrics.json")) or {}
-    from agents.train import read_log
+    from agents import workdir as workdir_lib
+    from agents.files import read_json
 
-    rows = read_log(os.path.join(workdir, "log.csv"))
+    config = workdir_lib.read_config(workdir)
+    if not config:
+        raise SystemExit(f"{workdir} holds no {workdir_lib.CONFIG_FILE}: not a training run")
+    summary = workdir_lib.read_summary(workdir) or {}
+    metrics = read_json(os.path.join(workdir, "evaluation", "metrics.json")) or {}
+    rows = workdir_lib.read_log(workdir)
     last = rows[-1] if rows else {}
     evaluation = metrics.get("evaluation") or {}
     converged_cpu = summary.get("converged_cpu_s")
