@@ -16,12 +16,8 @@ import numpy as np
 from scipy import stats
 
 import arm_suite
-from agents.files import read_json
 from analysis import figures, study_figures, table
 from analysis.evaluate import NUMERIC_KEYS
-
-SETTINGS_FILE = "study.json"
-"""The study directory's settings (written by study.run; the report names its preset)."""
 
 # The numeric metrics of one agent (analysis.evaluate), averaged over seeds. An agent's own
 # movement_time_std is left out: "<metric>_std" here names the spread over seeds, and the seed
@@ -47,7 +43,7 @@ SUMMARY_KEYS = (
     "resumes",
     "resumes_exact",
 )
-"""summary.json fields (agents.train) every result carries (study.jobs.load_result): the
+"""summary.json fields (agents.workdir) every result carries (study.jobs.load_result): the
 agent's budget and convergence, and how often its training was resumed from a checkpoint and
 whether every resume was exact (the same run as an uninterrupted one)."""
 
@@ -358,11 +354,19 @@ def claims_section(results: Sequence[Mapping]) -> List[str]:
     return md + [""]
 
 
-def write_report(study_dir, results, failures, log: Callable[[str], None] = print) -> str:
-    """report.md (+ report.csv, table.md, results.csv, figures/); returns report.md's path.
-    `log` gets the warnings of figures that could not be drawn."""
+def write_report(
+    study_dir,
+    results,
+    failures,
+    log: Callable[[str], None] = print,
+    settings: Optional[Mapping] = None,
+) -> str:
+    """report.md (+ report.csv, table.md, results.csv, figures/) in `study_dir`; returns
+    report.md's path. `log` gets the warnings of figures that could not be drawn; `settings`
+    are the study's (preset, overrides, rollouts: named in the report's first paragraph, None
+    where not given)."""
     study_dir = os.path.abspath(study_dir)
-    settings = read_json(os.path.join(study_dir, SETTINGS_FILE)) or {}
+    settings = settings or {}
     cells = aggregate(results)
     table_md = os.path.join(study_dir, "table.md")
     table.write_table(cells, table_md, os.path.join(study_dir, "report.csv"))

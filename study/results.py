@@ -19,7 +19,7 @@ from typing import List, Optional
 
 from agents import workdir as workdir_lib
 from agents.files import replace_durably, temp_path
-from analysis.report import SETTINGS_FILE
+from study.layout import SETTINGS_FILE
 
 RESULT_FILES = (
     workdir_lib.CONFIG_FILE,

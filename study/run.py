@@ -42,8 +42,8 @@ from absl import flags  # noqa: E402
 
 import arm_suite  # noqa: E402
 from agents import cli, files  # noqa: E402
-from analysis.report import SETTINGS_FILE, fmt_num, write_report  # noqa: E402
-from study import backends, jobs  # noqa: E402
+from analysis.report import fmt_num, write_report  # noqa: E402
+from study import backends, jobs, layout  # noqa: E402
 from study import results as results_lib  # noqa: E402
 from study.jobs import Job, is_finished, job_dir, scan_results  # noqa: E402
 from study.status import (  # noqa: E402
@@ -53,7 +53,6 @@ from study.status import (  # noqa: E402
     study_status,
 )
 
-STUDY_FILE = SETTINGS_FILE
 
 FIXED_SETTINGS = ("preset", "overrides", "rollouts")
 """Settings a study directory keeps: rerunning with other values is an error."""
@@ -122,7 +121,7 @@ def parse_injections(text) -> Dict[str, int]:
 def check_study_settings(study_dir, settings: Mapping, run_info: Mapping) -> dict:
     """Creates study.json, or checks the given settings against it; appends this run."""
     os.makedirs(study_dir, exist_ok=True)
-    path = os.path.join(study_dir, STUDY_FILE)
+    path = os.path.join(study_dir, layout.SETTINGS_FILE)
     saved = files.read_json(path)
     if saved is None:
         if os.path.exists(path):
@@ -242,7 +241,7 @@ def run_study(
         results_dir = os.path.abspath(results_dir)
         if commit_results and results_lib.git_toplevel(os.path.dirname(results_dir)) is None:
             raise ValueError(f"commit_results: {results_dir} is not inside a git work tree")
-        published = files.read_json(os.path.join(results_dir, STUDY_FILE)) or {}
+        published = files.read_json(os.path.join(results_dir, layout.SETTINGS_FILE)) or {}
         clash = {
             k: dict(given=saved_settings[k], published=published[k])
             for k in FIXED_SETTINGS
@@ -362,7 +361,9 @@ def run_study(
             runner.close()
     files.write_json_atomic(os.path.join(study_dir, "failures.json"), failures)
     results = scan_results(study_dir)
-    report = write_report(study_dir, results, failures, log=log)
+    report = write_report(
+        study_dir, results, failures, log=log, settings=layout.read_settings(study_dir)
+    )
     log(f"report: {report}")
     if results_dir:
         published = report_of(results_dir, log=lambda m: None)
@@ -385,7 +386,8 @@ REPORT_FILES = ("report.md", "report.csv", "table.md", "results.csv")
 def report_of(study_dir, log=print) -> str:
     """Writes the report of the finished jobs in `study_dir` (a study directory or a results
     folder) and returns report.md's path; nothing is trained."""
-    return write_report(study_dir, scan_results(study_dir), [], log=log)
+    results = scan_results(study_dir)
+    return write_report(study_dir, results, [], log=log, settings=layout.read_settings(study_dir))
 
 
 def _commit_report(results_dir):
@@ -405,8 +407,8 @@ def _publish(job, study_dir, results_dir, commit):
     asked.  A failure here is logged, never fatal: the job itself is safe in study_dir."""
     try:
         paths = results_lib.publish(job.workdir, results_dir)
-        settings = os.path.join(study_dir, STUDY_FILE)
-        if paths and not os.path.exists(os.path.join(results_dir, STUDY_FILE)):
+        settings = os.path.join(study_dir, layout.SETTINGS_FILE)
+        if paths and not os.path.exists(os.path.join(results_dir, layout.SETTINGS_FILE)):
             paths += results_lib.publish_settings(settings, results_dir)
         if commit and results_lib.commit(paths, f"results: {job.cell} seed {job.seed}"):
             log(f"committed {job.name} in {results_dir}")

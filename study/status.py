@@ -11,8 +11,8 @@ from typing import Dict, List, Mapping, Sequence
 import arm_suite
 from agents import workdir as workdir_lib
 from agents.files import read_json
-from analysis.report import SETTINGS_FILE, as_float, converged, fmt_num, success_of
-from study import jobs
+from analysis.report import as_float, converged, fmt_num, success_of
+from study import jobs, layout
 from study.jobs import Job, is_finished, job_dir, load_result
 
 RUNNING_WITHIN_S = 3 * jobs.PROGRESS_EVERY_S + 30.0
@@ -186,7 +186,7 @@ def study_status(study_dir) -> List[dict]:
     any job directory on disk) with its `job_progress` and, for a job that failed in the
     latest run and has not finished since, state 'failed' and the error's last line."""
     study_dir = os.path.abspath(study_dir)
-    settings = read_json(os.path.join(study_dir, SETTINGS_FILE)) or {}
+    settings = layout.read_settings(study_dir)
     jobs = set()
     for run in settings.get("runs", []):
         for cell in run.get("cells", []):
