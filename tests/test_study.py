@@ -22,7 +22,7 @@ import arm_suite
 from agents import checkpoint as ckpt
 from agents import files
 from analysis import report as report_lib
-from study import backends, jobs, run, status
+from study import backends, jobs, layout, run, status
 from tests.test_kill_safety import _reap, _wait_for
 
 FAST = ["mpo.steps_before_batches=100000"]
@@ -121,6 +121,14 @@ def test_report_judges_the_claims_on_learned_agents_only(tmp_path):
     assert "min p_line 0.95 over 1 cells" in judged and "one seed per cell" in judged
     assert "**R4 holds**" in judged  # a counting claim: the one pos agent's v_bell is invalid
     assert "On the paper's Table I: **fails**" in judged  # R1, P1 and P3 contradict its text
+
+
+def test_the_report_names_the_settings_of_its_study_directory(tmp_path):
+    settings = dict(preset="protocol", overrides=["eval_episodes=50"], rollouts=500, runs=[])
+    files.write_json_atomic(os.path.join(tmp_path, layout.SETTINGS_FILE), settings)
+    with open(run.report_of(str(tmp_path), log=lambda message: None)) as f:
+        report = f.read()
+    assert "preset `protocol`, overrides `['eval_episodes=50']`, 500 evaluation rollouts" in report
 
 
 # ----------------------------------------------------------------------------- convergence, report
