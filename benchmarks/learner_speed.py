@@ -1,6 +1,13 @@
-"""Learner throughput against this CPU's matmul bound, at the paper's and the study's sizes.
+"""Learner speed: updates/s against the CPU's matmul bound, and what a learner lever costs.
+
+Throughput at the paper's and the study's sizes against this CPU's matmul bound; or (the
+sweeps) the cost of one learner lever per update round, against a baseline timed in the same
+process.
 
     python benchmarks/learner_speed.py [--rounds 5] [--loop-seconds 60]
+    python benchmarks/learner_speed.py --num_samples 20,10 [--preset study] [--repeats 3]
+    python benchmarks/learner_speed.py --hindsight_fraction 0,0.8 [--env baseline_pos_vel_acc_id3]
+        [--replay_steps 100000] [--calls 30]
 
 One update = one gradient step (critic + actor + duals + targets) on a batch of 256 with 20
 action samples per state; a round is `batch_iterations` updates in one jitted scan (paper:
@@ -11,9 +18,25 @@ shape; the faster of the two is the bound. Rates are given per wall second and p
 of the process (the second is robust to other jobs time-slicing the core). Run it on a quiet
 machine, single-threaded:
 XLA_FLAGS="--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1" taskset -c 0 ...
+
+The lever sweeps replace the default measurement. Each compares its values as ratios against
+the first one given (the baseline), all timed in this one process, so that the ratios hold on
+a noisy machine:
+
+- `--num_samples N1,N2,...`: `mpo.num_samples` (action samples per state; scoring them with
+  the target critic is about half of a study-size update). Updates per CPU second of the
+  preset's learner at each count, on replay-shaped random batches, the counts alternated
+  `--repeats` times (median). Whether the learner still learns as fast is a training
+  experiment, not this question.
+- `--hindsight_fraction F1,F2,...`: `mpo.hindsight_fraction` (the relabelled share of each
+  batch, 0 = none; agents.hindsight). A replay is filled with `--replay_steps` DEP-driven
+  steps of `--env`, then sampling a round's batches (`batch_iterations` x `batch_size`) at
+  each share, and one jitted update round, are timed (median of `--calls` calls each) on the
+  same replay contents.
 """
 
 import argparse
+import dataclasses
 import json
 import os
 import subprocess
@@ -174,6 +197,130 @@ def measure_training_loop(
 SINGLE_THREADED = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
 
 
+def _rounds(config, rounds):
+    """Update rounds per timing: `rounds` at the paper's 30 updates per round, proportionally
+    more for shorter rounds (the study preset's 5 updates: 6x)."""
+    return max(1, rounds * 30 // config.batch_iterations)
+
+
+def _values(text, kind, what, parser):
+    """The comma-separated values of a sweep flag as `kind`s; parser.error naming `what` if
+    one does not parse."""
+    try:
+        return [kind(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        parser.error(f"{what} separated by commas, got {text!r}")
+
+
+def sweep_num_samples(preset, counts, repeats, rounds, obs_dim, act_dim):
+    """Prints updates per CPU second of `preset`'s learner at each of `counts` action samples
+    per state (median of `repeats` timings, the counts alternated) and each one's ratio to the
+    first count's."""
+    from agents.presets import get_preset
+
+    base = get_preset(preset).mpo
+    # MPOConfig checks each count (a positive integer) and says so.
+    configs = [dataclasses.replace(base, num_samples=n) for n in counts]
+    rates = [[] for _ in configs]
+    for _ in range(repeats):
+        for i, config in enumerate(configs):
+            _, per_cpu_s = measure_updates_per_second(
+                obs_dim, act_dim, config, _rounds(config, rounds)
+            )
+            rates[i].append(per_cpu_s)
+    print(
+        f"preset {preset} ({'-'.join(map(str, base.hidden_sizes))}, batch {base.batch_size}, "
+        f"{base.batch_iterations} updates per round), updates per CPU-second, "
+        f"median of {repeats}:"
+    )
+    reference = float(np.median(rates[0]))
+    for n, readings in zip(counts, rates):
+        median = float(np.median(readings))
+        print(
+            f"  num_samples {n:3d}: {median:7.1f}  ({median / reference:.2f}x of {counts[0]}; "
+            f"readings {', '.join(f'{r:.1f}' for r in readings)})"
+        )
+
+
+def _median_seconds(fn, calls):
+    """Median wall seconds of `calls` calls of fn() (its result waited for)."""
+    times = []
+    for _ in range(calls):
+        start = time.perf_counter()
+        jax.block_until_ready(fn())
+        times.append(time.perf_counter() - start)
+    return float(np.median(times))
+
+
+def sweep_hindsight_fraction(env, preset, fractions, replay_steps, calls):
+    """Prints what sampling a round costs at each relabelled share in `fractions` (0: none),
+    against one jitted update round, on one replay of `replay_steps` DEP steps of `env`: each
+    share's sample + update time, its increase over no relabelling, and its ratio to the first
+    share's."""
+    from agents.config import apply_overrides
+    from agents.loop import Trainer
+    from agents.presets import get_preset
+    from agents.replay import Replay
+
+    # The trainer's replay relabels (a share > 0 gives it the goal space); no update runs.
+    config = apply_overrides(
+        get_preset(preset),
+        [f"mpo.hindsight_fraction={max(fractions)}", f"mpo.steps_before_batches={10**9}"],
+    )
+    trainer = Trainer(env, 0, config)
+    start = time.perf_counter()
+    while trainer.steps < replay_steps:
+        trainer.collect()
+    fill_s = time.perf_counter() - start
+    relabelling = trainer.replay
+    plain = Replay(
+        **{
+            k: getattr(relabelling, k)
+            for k in ("capacity", "n_step", "obs_dim", "act_dim", "num_envs")
+        },
+        discount=relabelling.gamma,
+        seed=0,
+    )
+    plain.load_state_dict(relabelling.state_dict())
+    share = (relabelling._data["lookahead"][: relabelling.total_rows] >= 2).mean()
+    mpo = config.mpo
+
+    def sample_seconds(fraction):
+        if fraction == 0:  # a replay without relabelling, not one relabelling a share of 0
+            return _median_seconds(
+                lambda: plain.sample_many(mpo.batch_iterations, mpo.batch_size), calls
+            )
+        # The share is read at each draw (Replay._relabel), so one replay serves every share.
+        relabelling.hindsight_fraction = fraction
+        return _median_seconds(
+            lambda: relabelling.sample_many(mpo.batch_iterations, mpo.batch_size), calls
+        )
+
+    none_s = sample_seconds(0)
+    sampled = [none_s if f == 0 else sample_seconds(f) for f in fractions]
+    batch = relabelling.sample_many(mpo.batch_iterations, mpo.batch_size)
+    learner = trainer.learner
+    trainer._round(learner, batch)  # compile
+    update_s = _median_seconds(lambda: trainer._round(learner, batch)[0], calls)
+    print(
+        f"{env}, preset {preset} ({mpo.batch_iterations} x {mpo.batch_size} per round, "
+        f"n = {mpo.n_step}, horizon {relabelling.horizon} steps): {trainer.steps} DEP steps "
+        f"in {fill_s:.0f} s, {100 * share:.1f} % of them relabelling candidates"
+    )
+    print(f"update round (jitted):               {1e3 * update_s:7.2f} ms")
+    print(f"sample a round, no relabelling:      {1e3 * none_s:7.2f} ms")
+    baseline = sampled[0] + update_s
+    for fraction, seconds in zip(fractions, sampled):
+        extra = seconds - none_s
+        print(
+            f"hindsight_fraction {fraction:.2f}: sample a round {1e3 * seconds:7.2f} ms "
+            f"({1e3 * extra:+.2f} ms: {100 * extra / (none_s + update_s):+.1f} % on sample + "
+            f"update); sample + update {(seconds + update_s) / baseline:.3f}x of "
+            f"{fractions[0]:.2f}"
+        )
+    print("(a round every steps_between_batches env steps; acting and physics come on top)")
+
+
 def _worker(spec):
     """Child process: prints updates per wall second of one size (spec 'H,iterations,rounds')."""
     hidden, iterations, rounds = (int(x) for x in spec.split(","))
@@ -203,7 +350,13 @@ def measure_core_layouts(config, rounds, cores, available):
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--rounds", type=int, default=5)
+    parser.add_argument(
+        "--rounds",
+        type=int,
+        default=5,
+        help="update rounds per timing at the paper's 30 updates per round (shorter rounds: "
+        "proportionally more)",
+    )
     parser.add_argument("--obs-dim", type=int, default=48)  # arm_suite.POLICY_SIZE
     parser.add_argument(
         "--loop-seconds",
@@ -218,9 +371,53 @@ def main():
         default=len(os.sched_getaffinity(0)),  # read before this process pins itself
         help="cores for the all-cores layouts (0: skip them)",
     )
+    parser.add_argument(
+        "--num_samples",
+        default="",
+        help="sweep: comma-separated mpo.num_samples values, the first the baseline, e.g. 20,10",
+    )
+    parser.add_argument(
+        "--hindsight_fraction",
+        default="",
+        help="sweep: comma-separated mpo.hindsight_fraction values in [0, 1] (0: none), the "
+        "first the baseline, e.g. 0,0.8",
+    )
+    parser.add_argument("--preset", default="study", help="the sweeps' learner")
+    parser.add_argument(
+        "--repeats", type=int, default=3, help="--num_samples: timings per count, alternated"
+    )
+    parser.add_argument(
+        "--env",
+        default="baseline_pos_vel_acc_id3",
+        help="--hindsight_fraction: the arm_suite cell whose DEP steps fill the replay",
+    )
+    parser.add_argument(
+        "--replay_steps",
+        type=int,
+        default=100_000,
+        help="--hindsight_fraction: DEP steps into the replay",
+    )
+    parser.add_argument(
+        "--calls",
+        type=int,
+        default=30,
+        help="--hindsight_fraction: timed calls per measurement (median)",
+    )
     parser.add_argument("--worker", help=argparse.SUPPRESS)
     parser.add_argument("--pin", help=argparse.SUPPRESS)  # comma-separated cores
     args = parser.parse_args()
+    counts = _values(args.num_samples, int, "--num_samples must be integers >= 1", parser)
+    fractions = _values(
+        args.hindsight_fraction, float, "--hindsight_fraction must be numbers in [0, 1]", parser
+    )
+    if any(n < 1 for n in counts):
+        parser.error(f"--num_samples must be integers >= 1, got {args.num_samples!r}")
+    if not all(0 <= f <= 1 for f in fractions):
+        parser.error(
+            f"--hindsight_fraction must each be in [0, 1], got {args.hindsight_fraction!r}"
+        )
+    if fractions and max(fractions) == 0:
+        parser.error("--hindsight_fraction needs a value > 0 to compare against none")
     available = sorted(os.sched_getaffinity(0))
     if args.pin is not None:  # before any JAX computation starts its threads
         os.sched_setaffinity(0, {int(core) for core in args.pin.split(",")})
@@ -228,14 +425,23 @@ def main():
         os.sched_setaffinity(0, {available[0]})
     if args.worker:
         return _worker(args.worker)
+    if counts or fractions:
+        print(f"device: {jax.devices()[0]}; XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}")
+        if counts:
+            sweep_num_samples(
+                args.preset, counts, args.repeats, args.rounds, args.obs_dim, args.act_dim
+            )
+        if fractions:
+            sweep_hindsight_fraction(
+                args.env, args.preset, fractions, args.replay_steps, args.calls
+            )
+        return
     from agents.presets import get_preset
 
     print(f"device: {jax.devices()[0]}; XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}")
     study = get_preset("study").mpo
-    for name, config, rounds in (
-        ("paper sizes", MPOConfig(), args.rounds),
-        ("study sizes", study, args.rounds * 6),
-    ):
+    for name, config in (("paper sizes", MPOConfig()), ("study sizes", study)):
+        rounds = _rounds(config, args.rounds)
         cpu_rate, bound = report_learner(name, config, args.obs_dim, args.act_dim, rounds)
         if args.cores > 1:
             aggregate, threaded = measure_core_layouts(config, rounds, args.cores, available)
