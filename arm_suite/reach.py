@@ -173,7 +173,7 @@ class ReachTask(composer.Task):
         target_joint_margin_deg: training targets keep both joint angles at least this far
           (degrees) inside both ends of the joint range (0-120 degrees): at the flexed end of
           the range a hand held still is pressed against the stop or needs the policy's noise
-          (BUILD_NOTES.md, session 7).
+          (BUILD_NOTES.md, "Converged agents").
         observation_mode: 'dict' enables one observable per signal (`OBSERVABLES`); 'flat'
           enables a single 'signals' vector (`SIGNAL_SIZES` order; `unflatten_signals` splits
           it), which is what training uses: composer's per-observable bookkeeping costs more

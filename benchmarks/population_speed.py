@@ -21,7 +21,7 @@ process of its own, so that its XLA thread settings are set before JAX starts:
 
 On a GPU (JAX's default device) the population runs there, and the separate processes are the
 CPU baseline (JAX_PLATFORMS=cpu, one pinned single-threaded process, times the CPU count).
-The issue's GPU target: the 48-cell paper-preset study in <= 6 h on one H100, ~7k
+The GPU target: the 48-cell paper-preset study in <= 6 h on one H100, ~7k
 agent-updates/s and ~11k env steps/s across the population.
 
 The loop part (--loop_seconds > 0) steps P arm_suite agents (10 envs each, different cells)

@@ -53,7 +53,7 @@ def test_arm_mjcf_is_radian_and_sets_no_global_option():
     option = arm.mjcf_model.option
     assert option.timestep is None and option.gravity is None and option.flag.contact is None
     np.testing.assert_allclose(arm.mjcf_model.default.joint.range, np.deg2rad([0, 120]))
-    # The first failure: attaching to composer's base arena.
+    # And it attaches to composer's base arena, which builds an environment from it.
     arena = composer.Arena()
     arena.attach(arm)
     env = composer.Environment(_Idle(arena))

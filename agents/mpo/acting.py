@@ -1,7 +1,8 @@
 """Numpy forward pass of the MPO actor, for acting in the environment loop.
 
-A jitted single-state JAX call costs ~110-210 us on this CPU versus ~10-14 us for a numpy MLP
-(reference.md), so the actor runs in numpy on params copied out of the learner after each
+A jitted JAX call pays a fixed dispatch cost: for the actor at one state about one env step
+(the measured figures are in agents.loop's docstring), several times a numpy forward pass of
+these small MLPs. So the actor runs in numpy, on params copied out of the learner after each
 update round. Matches `networks.actor_apply` to float32 rounding.
 """
 

@@ -1,7 +1,8 @@
 """MPO hyper-parameters: Tonic's MPO defaults with the paper's replay overrides.
 
-Every value the learner, the replay and the training loop read lives here (reference.md
-section 3). Raw duals are stored before the softplus map: dual = softplus(raw) + 1e-8.
+Every value the learner and the replay read lives here, with the update schedule the training
+loop follows (the rest of a run's settings: agents.config.TrainConfig). Raw duals are stored
+before the softplus map: dual = softplus(raw) + 1e-8.
 """
 
 import dataclasses
