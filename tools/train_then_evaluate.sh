@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
-# One training experiment as BUILD_NOTES records them: single-threaded XLA, pinned to one
-# core, then the 200-rollout evaluation. Kept in the repository because the machine's
-# scratch space (and every hand-written copy of this script) has not outlived a session.
+# One training experiment as docs/decisions.md records them: single-threaded XLA, pinned to
+# one core, then the 200-rollout evaluation. Kept in the repository because a machine's
+# scratch space (and every hand-written copy of this script) does not outlive the machine.
 #
 #   tools/train_then_evaluate.sh CORE WORKDIR [agents.train args...]
 #
