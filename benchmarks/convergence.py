@@ -1,7 +1,7 @@
 """Convergence of a panel of cells x seeds at a preset, and the cost of the full study.
 
   python benchmarks/convergence.py --preset study --study_dir study_runs/convergence
-  python benchmarks/convergence.py --summarize /work/exp/run_a /work/exp/run_b   # existing runs
+  python benchmarks/convergence.py --summarize runs/run_a runs/run_b   # existing runs
   python benchmarks/convergence.py --extend_to 9000000   # then: unconverged jobs to 9e6 steps
 
 Trains (through `study.run`, local backend: one single-threaded job per core) and

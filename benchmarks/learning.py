@@ -1,7 +1,7 @@
 """Learning benchmark: one cell at a preset (default `study`, baseline_pos_id2), then 100
 greedy episodes.
 
-  python benchmarks/learning.py [--workdir /tmp/learning_study] [--episodes 100] [--seed 0]
+  python benchmarks/learning.py [--workdir runs/learning_study] [--episodes 100] [--seed 0]
 
 Prints the wall-clock of training, the greedy success rate on 100 random training targets
 (policy mean, no DEP), and the learning curve from log.csv (eval success against wall time).
@@ -24,7 +24,7 @@ from agents.policy import load_policy  # noqa: E402
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--workdir", default="/tmp/learning_study")
+    parser.add_argument("--workdir", default="runs/learning_study")
     parser.add_argument("--env", default="baseline_pos_id2")
     parser.add_argument("--preset", default="study")
     parser.add_argument("--seed", type=int, default=0)

@@ -1,6 +1,6 @@
 """Learning on a dm_control suite task: cartpole-balance with Tonic's MPO defaults, one core.
 
-  python benchmarks/suite_learning.py [--workdir /tmp/suite_cartpole] [--steps 100000]
+  python benchmarks/suite_learning.py [--workdir runs/suite_cartpole] [--steps 100000]
 
 Aim: a greedy evaluation return >= 900 (of 1000) within 100k environment steps. Tonic's MPO
 defaults, on top of the `paper` preset: one environment, 1000-step episodes (time_limit 10 s),
@@ -44,7 +44,7 @@ AIM_RETURN, AIM_STEPS = 900.0, 100_000
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--workdir", default="/tmp/suite_cartpole")
+    parser.add_argument("--workdir", default="runs/suite_cartpole")
     parser.add_argument("--steps", type=int, default=AIM_STEPS)
     parser.add_argument("--eval-every", type=int, default=10_000)
     parser.add_argument("--seed", type=int, default=0)

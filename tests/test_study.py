@@ -546,9 +546,9 @@ def test_watch_driver_notices_a_dead_driver_including_a_zombie():
 
 def test_job_thread_env_keeps_user_settings():
     assert backends.job_thread_env({}) == backends.JOB_THREAD_ENV
-    env = backends.job_thread_env({"OMP_NUM_THREADS": "4", "XLA_FLAGS": "--xla_dump_to=/tmp/x"})
+    env = backends.job_thread_env({"OMP_NUM_THREADS": "4", "XLA_FLAGS": "--xla_dump_to=xla_dump"})
     assert "OMP_NUM_THREADS" not in env
-    assert env["XLA_FLAGS"].startswith("--xla_dump_to=/tmp/x ")
+    assert env["XLA_FLAGS"].startswith("--xla_dump_to=xla_dump ")
     assert "--xla_cpu_multi_thread_eigen=false" in env["XLA_FLAGS"]
     assert "XLA_FLAGS" not in backends.job_thread_env(
         {"XLA_FLAGS": "--xla_cpu_multi_thread_eigen=true"}
