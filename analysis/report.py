@@ -16,7 +16,7 @@ import numpy as np
 from scipy import stats
 
 import arm_suite
-from analysis import figures, study_figures, table
+from analysis import settling, figures, study_figures, table
 from analysis.evaluate import NUMERIC_KEYS
 
 # The numeric metrics of one agent (analysis.evaluate), averaged over seeds. An agent's own
@@ -354,6 +354,65 @@ def claims_section(results: Sequence[Mapping]) -> List[str]:
     return md + [""]
 
 
+def sampled_section(study_dir, results: Sequence[Mapping]) -> List[str]:
+    """Markdown lines: Table I read with sampled actions (each job's sampled evaluation at its
+    last drift point, analysis.settling) and the claims whose verdict changes with the
+    evaluation action; [] when no job has a sampled evaluation."""
+    from analysis import claims as claims_lib
+
+    sampled = [x for x in (settling.sampled_result(study_dir, r) for r in results) if x]
+    if not sampled:
+        return []
+    cells = aggregate(sampled)
+    kept = {(r["cell"], r["seed"]) for r in sampled}
+    deterministic = [r for r in results if (r["cell"], r["seed"]) in kept]
+    ours = {v.claim.id: v for v in claims_lib.judge_all(claims_lib.from_results(deterministic))}
+    changed = [
+        f"{v.claim.id} ({ours[v.claim.id].status} deterministic, {v.status} sampled)"
+        for v in claims_lib.judge_all(claims_lib.from_results(sampled))
+        if v.status != ours[v.claim.id].status
+    ]
+    within = {}  # an agent's own movement-time spread over its rollouts, per cell
+    for r in sampled:
+        within.setdefault(r["cell"], []).append(as_float(r["metrics"].get("movement_time_std")))
+    rows = [
+        [
+            c["cell"],
+            str(c["n_seeds"]),
+            _spread(c, "p_line"),
+            _spread(c, "v_bell"),
+            _spread(c, "u_triphasic"),
+            _spread(c, "movement_time", 3),
+            fmt_num(float(np.nanmean(within[c["cell"]])), 3)
+            if np.isfinite(within[c["cell"]]).any()
+            else "-",
+            _spread(c, "success_rate"),
+        ]
+        for c in cells
+    ]
+    return [
+        "## Table I with sampled actions",
+        "",
+        f"The same {len(sampled)} agent(s) evaluated with actions sampled from the policy "
+        "(each job's sampled drift evaluation at its last drift point, `drift.csv`): the "
+        "deterministic action gives identical rollouts for the noise-free models, while the "
+        "paper's averaging over rollouts, its outlier rule and its movement-time variance "
+        "need rollouts that vary. MT std: the spread of movement time over one agent's "
+        "rollouts (mean over the cell's agents).",
+        "",
+        _md_table(
+            ("cell", "seeds", "p_line", "v_bell", "u_triphasic", "MT (s)", "MT std (s)", "success"),
+            rows,
+        ),
+        "",
+        table.to_compact_markdown(cells),
+        "Claims judged on the same agents whose verdict depends on the evaluation action: "
+        + ("; ".join(changed) if changed else "none")
+        + ".",
+        "",
+    ]
+
+
 def write_report(
     study_dir,
     results,
@@ -477,6 +536,8 @@ def write_report(
             "",
         ]
     md += claims_section(counted)
+    md += sampled_section(study_dir, counted)
+    md += settling.settling_section(study_dir, results)
     composites = study_figures.draw_all(study_dir, counted, log=log)
     if composites:
         md += [

@@ -123,6 +123,54 @@ def test_report_judges_the_claims_on_learned_agents_only(tmp_path):
     assert "On the paper's Table I: **fails**" in judged  # R1, P1 and P3 contradict its text
 
 
+def test_report_reads_table_one_with_sampled_actions_and_the_settling_of_each_job(tmp_path):
+    from analysis.drift import write_drift
+
+    results = []
+    for seed, (det_u, sam_u) in enumerate(((0, 1), (0, 1), (1, 1))):
+        r = _result(
+            "baseline_pos_vel_id2",
+            seed,
+            p_line=0.95,
+            v_bell=0.85,
+            u_triphasic=det_u,
+            movement_time=0.30,
+            success_rate=1.0,
+        )
+        results.append(r)
+        rows = [
+            dict(
+                step=1_400_000 + after,
+                steps_after_convergence=after,
+                action=action,
+                success_rate=1.0,
+                p_line=0.95 if action == "deterministic" else 0.97,
+                v_bell=0.85,
+                u_triphasic=det_u if action == "deterministic" else sam_u,
+                movement_time=0.30 if action == "deterministic" else 0.34 + 0.001 * seed,
+                movement_time_std=0.0 if action == "deterministic" else 0.02,
+            )
+            for after in (800_000, 1_600_000)
+            for action in ("deterministic", "sampled")
+        ]
+        if seed == 2:  # this job's pattern flips between the last two points
+            rows[0]["u_triphasic"] = 0
+        workdir = os.path.join(tmp_path, r["cell"], f"seed_{seed}")
+        os.makedirs(workdir)
+        write_drift(workdir, rows)
+    path = report_lib.write_report(str(tmp_path), results, [])
+    with open(path) as f:
+        report = f.read()
+    sampled = report.split("## Table I with sampled actions")[1].split("\n## ")[0]
+    assert "The same 3 agent(s)" in sampled
+    assert "| baseline_pos_vel_id2 | 3 | 0.97±0.00" in sampled  # sampled p_line, not 0.95
+    assert "| 0.020 |" in sampled  # the agents' own movement-time spread
+    settled = report.split("## Did the movement settle?")[1].split("\n## ")[0]
+    assert "2 of 3 job(s) settled; still moving: baseline_pos_vel_id2 seed 2 (u_triphasic)" in (
+        settled
+    )
+
+
 def test_the_report_names_the_settings_of_its_study_directory(tmp_path):
     settings = dict(preset="protocol", overrides=["eval_episodes=50"], rollouts=500, runs=[])
     files.write_json_atomic(os.path.join(tmp_path, layout.SETTINGS_FILE), settings)
