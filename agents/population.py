@@ -27,7 +27,7 @@ each reached.
 
 On a CPU, run a population single-threaded (XLA_FLAGS="--xla_cpu_multi_thread_eigen=false
 intra_op_parallelism_threads=1") and one per core, as the study's `population` backend does:
-one multi-threaded population was slower here (BUILD_NOTES.md, "Population learner").
+one multi-threaded population was slower here (docs/measurements.md, "Population learner").
 
 Log columns per agent: wall_s is the population's wall-clock time (the agents train
 concurrently); cpu_s is the agent's share of the process CPU time (its own acting,
@@ -118,7 +118,7 @@ def make_population_round(config, batching=None):
     (`jax.lax.map`: the agents' rounds one after the other inside the one call, agents not due
     skipped by `lax.cond`). On this CPU, single-threaded, 'map' trains as fast as separate
     processes and is bit-identical to the unbatched round, while 'vmap' is slower and differs
-    in the last bits (BUILD_NOTES.md, "Population learner"). None: `default_batching()`.
+    in the last bits (docs/measurements.md, "Population learner"). None: `default_batching()`.
     """
     batching = batching or default_batching()
     if batching not in BATCHINGS:

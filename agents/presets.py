@@ -2,7 +2,7 @@
 chosen by measurement, to 1e7 steps or 8e5 steps past convergence; `protocol` the full study's
 (`study` trained 1.6e6 steps past convergence, with a policy snapshot every 1e5 steps); `tiny`
 is for tests and smoke runs (it does not learn). The measurements behind `study` and
-`protocol` are in BUILD_NOTES.md ("Converged agents", "Protocol")."""
+`protocol` are in docs/decisions.md (one entry per value, and "Protocol")."""
 
 import dataclasses
 
@@ -12,10 +12,10 @@ from agents.dep import DEPConfig
 
 PRESETS = {
     # Tonic MPO defaults + the paper's four overrides; DEP-RL's reaching schedule. The paper does
-    # not state the training length: 5e6 steps is our choice (BUILD_NOTES.md).
+    # not state the training length: 5e6 steps is our choice (docs/decisions.md, "Training budget").
     "paper": TrainConfig(),
     # The study's learner: ours, for a CPU budget (only `paper` is the paper's learner), each
-    # value chosen by measurement, mostly on paired seeds (BUILD_NOTES.md, "Converged agents"):
+    # value chosen by measurement, mostly on paired seeds (docs/decisions.md):
     # - The paper's DEP-only warm-up of 1e6 steps into a 1e6 replay, then 5 updates of 256
     #   every 50 steps (0.1 updates/step) with 128-128 networks (2.7x the updates/s of
     #   256-256 on this CPU) and 3-step returns (faster propagation of the -0.2/step time
@@ -91,7 +91,7 @@ PRESETS = {
 }
 
 
-# The full study's protocol (BUILD_NOTES.md, "Protocol"): the study learner, trained 1.6e6
+# The full study's protocol (docs/decisions.md, "Protocol"): the study learner, trained 1.6e6
 # steps past convergence (twice the study preset's margin, so that every job carries its
 # own check that the movement has stopped drifting: its snapshots at +0.8e6 and at the
 # stop, `python -m study --drift`), with a policy snapshot every 1e5 steps (~100 KB each:

@@ -4,7 +4,7 @@ r"""Evaluate one trained agent the paper's way and write its metrics, figures an
       [--novideo] [--greedy_action mean|executed_mean]
   arm-evaluate --workdir runs/h3
 
-Pipeline of `evaluate_workdir` (choices, see BUILD_NOTES.md):
+Pipeline of `evaluate_workdir` (choices, see docs/design.md, "Analysis"):
   1. `analysis.rollouts.collect_rollouts`: N rollouts (default 1000) of the workdir's policy in
      its own environment (`policy.env_name`) with the paper's fixed evaluation target and the
      default 3 s time limit; the run's deterministic action by default (`deterministic`: its

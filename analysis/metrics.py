@@ -119,7 +119,7 @@ def straight_line_r2(
     miss its residual (the last sample is predicted at the target), and any length spent off
     the straight movement (an orbit, a detour, a return) delays every later prediction.  A
     straight path that ends at the target scores 1 at any speed profile (timing plays no
-    part); for paths that reach, the readings agree within a few hundredths (BUILD_NOTES.md,
+    part); for paths that reach, the readings agree within a few hundredths (docs/design.md,
     Analysis: the reference-path table of ``tools/metric_readings.py``).
 
     The target is a disc when ``target_radius`` (m, the cell's position tolerance) is given:

@@ -7,7 +7,7 @@ The paper's pipeline: run N rollouts of one agent towards the fixed evaluation t
 beyond the interquartile range (between the 25th and 75th percentiles)"; analyse the mean
 over the remaining rollouts.
 
-Choices made here (record in BUILD_NOTES.md):
+Choices made here (their reasons in docs/design.md, "Analysis"):
 - Time normalisation is linear interpolation of every sample from index ``onset`` to
   ``offset`` (inclusive) onto ``num_points`` equally spaced points of normalised time
   [0, 1] (default 100 points).  The default window is the whole rollout (first to last

@@ -10,7 +10,7 @@ and calls the policy once per control step on the stacked observations of the ro
 running; an environment whose rollout ends starts the next pending rollout at once (the loop is
 `agents.episodes.run_lockstep`).
 
-Reproducibility (choices, see BUILD_NOTES.md):
+Reproducibility (choices, see docs/design.md, "Analysis"):
 - Rollout ``i`` re-seeds its environment's random state with ``rollout_seed(seed, i)`` before its
   reset, so the execution noise of rollout ``i`` depends only on (seed, i), never on the batch
   size or on which environment ran it.

@@ -1,6 +1,6 @@
 """The arm26 entity: MuJoCo's 2-link, 6-muscle planar arm, built in code.
 
-Geometry follows MuJoCo's public ``arm26.xml`` (see BUILD_NOTES.md, "Geometry"), with the
+Geometry follows MuJoCo's public ``arm26.xml`` (see docs/design.md, "Geometry"), with the
 paper's changes: the arm moves in a vertical (sagittal) plane under gravity, and the hand is the
 tip of the forearm.
 

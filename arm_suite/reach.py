@@ -36,7 +36,8 @@ TARGET_RADIUS = (0.5, 0.95)
 MIN_TARGET_DISTANCE = 0.1
 # 'box': uniform in TARGET_BOX (lies wholly above the start hand: every target is a long reach).
 # 'joint': uniform in joint space over both joint ranges, i.e. the whole reachable workspace,
-# near-start targets included (BUILD_NOTES.md: measured effect on the hard cells).
+# near-start targets included (docs/decisions.md, "Training-target distribution": its measured
+# effect on the hard cells).
 TARGET_DISTRIBUTIONS = ("box", "joint")
 
 # Every per-control-step signal, in the order of the flat `signals` vector. The policy sees the
@@ -173,7 +174,7 @@ class ReachTask(composer.Task):
         target_joint_margin_deg: training targets keep both joint angles at least this far
           (degrees) inside both ends of the joint range (0-120 degrees): at the flexed end of
           the range a hand held still is pressed against the stop or needs the policy's noise
-          (BUILD_NOTES.md, "Converged agents").
+          (docs/decisions.md, "Joint margin").
         observation_mode: 'dict' enables one observable per signal (`OBSERVABLES`); 'flat'
           enables a single 'signals' vector (`SIGNAL_SIZES` order; `unflatten_signals` splits
           it), which is what training uses: composer's per-observable bookkeeping costs more

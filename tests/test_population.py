@@ -83,7 +83,7 @@ def test_population_of_two_reproduces_two_separate_runs(tmp_path, capsys):
                 assert summary[key] == apart[key], key
             assert summary["updates"] > 0  # the population's round ran
             inexact = _assert_same_run(str(root / env), str(tmp_path / "apart" / env))
-            with capsys.disabled():  # how exact it was, for BUILD_NOTES
+            with capsys.disabled():  # how exact it was, for docs/measurements.md
                 print(f"\n{batching} {env}: {len(inexact)} values close, not equal: {inexact[:8]}")
             assert inexact == [] or not exact
             saved = json.load(open(root / env / "config.json"))

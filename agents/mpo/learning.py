@@ -107,7 +107,7 @@ def standard_normal(key, shape, dtype=jnp.float32):
 
     Same distribution as `jax.random.normal` (whose inverse-erf transform costs more than the
     random bits on a CPU): 2.4x faster for the 61,440 samples of one update, where sampling
-    was ~40 % of an update at the study preset's sizes (BUILD_NOTES.md, "Learner speed").
+    was ~40 % of an update at the study preset's sizes (docs/measurements.md, "Learner speed").
     Uniforms on [2^-126, 1) keep log finite; their 23-bit resolution bounds |z| at 5.6.
     """
     size = int(np.prod(shape))

@@ -105,7 +105,7 @@ def critic_apply_samples(params: Params, obs_mean, obs_std, obs, actions, chunke
     Equal to `critic_apply(params, ..., obs, actions)`. On a CPU the samples are scored one
     at a time (`lax.map`): each sample's (B, H) activations then stay in the core's cache,
     where the one-shot (N * B, H) activations stream through memory; measured 1.9x faster for
-    N=20, 2B=512, H=128 on one core (BUILD_NOTES.md, "Learner speed"), with identical values.
+    N=20, 2B=512, H=128 on one core (docs/measurements.md, "Learner speed"), with identical values.
     Accelerators keep the one-shot form (chunked=None picks by the default backend).
     """
     if chunked is None:
