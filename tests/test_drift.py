@@ -21,6 +21,7 @@ def snapshot_run(tmp_path_factory):
     return workdir
 
 
+@pytest.mark.slow
 def test_steps_absolute_and_after_convergence(snapshot_run, tmp_path):
     assert drift.resolve_steps(snapshot_run, steps=[1000, 500]) == [500, 1000]
     with pytest.raises(ValueError, match="has not converged"):
@@ -46,6 +47,7 @@ def test_converged_step_of_a_running_job_reads_its_log(tmp_path):
 
 
 @pytest.mark.filterwarnings("ignore::UserWarning")
+@pytest.mark.slow
 def test_drift_rows_per_step_and_action_merge_into_one_file(snapshot_run):
     rows = drift.drift(snapshot_run, [500], num_rollouts=2, actions=("deterministic", "sampled"))
     assert [(r["step"], r["action"]) for r in rows] == [(500, "deterministic"), (500, "sampled")]
@@ -71,6 +73,7 @@ def test_drift_rows_per_step_and_action_merge_into_one_file(snapshot_run):
 
 
 @pytest.mark.filterwarnings("ignore::UserWarning")
+@pytest.mark.slow
 def test_a_converged_study_job_evaluates_its_drift_points(snapshot_run):
     from study import jobs
 

@@ -207,6 +207,7 @@ def test_unknown_names_say_which_forms_are_valid():
         environments.get("cartpole")
 
 
+@pytest.mark.slow
 def test_only_the_adapter_imports_arm_suite():
     importers = []
     for path in AGENTS_DIR.rglob("*.py"):

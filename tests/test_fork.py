@@ -81,6 +81,7 @@ def test_a_fork_records_its_changes_and_origin(source, tmp_path):
         (dict(overrides=["mpo.no_such_field=1"]), "no_such_field"),
     ],
 )
+@pytest.mark.slow
 def test_bad_forks_are_refused_and_leave_nothing(source, tmp_path, kwargs, message):
     destination = str(tmp_path / "bad")
     with pytest.raises(ValueError, match=message):
@@ -88,6 +89,7 @@ def test_bad_forks_are_refused_and_leave_nothing(source, tmp_path, kwargs, messa
     assert os.listdir(tmp_path) == []
 
 
+@pytest.mark.slow
 def test_a_fork_never_writes_over_a_run_or_reads_a_non_run(source, tmp_path):
     with pytest.raises(ValueError, match="exists and is not empty"):
         fork_lib.fork(source, source, step=500)

@@ -338,6 +338,7 @@ def test_config_json_written_only_once_the_run_is_built(tmp_path, monkeypatch):
     assert summary["steps"] == 1000
 
 
+@pytest.mark.slow
 def test_unreadable_run_files_are_named(finished_run, tmp_path):
     workdir = _copy(finished_run, tmp_path / "summary")
     with open(os.path.join(workdir, "summary.json"), "w") as f:
@@ -360,6 +361,7 @@ def test_unreadable_run_files_are_named(finished_run, tmp_path):
         load_policy(workdir)
 
 
+@pytest.mark.slow
 def test_log_row_cut_by_a_kill_and_leftover_temporaries_are_cleaned_on_start(
     finished_run, tmp_path
 ):

@@ -206,6 +206,7 @@ def test_init_learner_structure():
     assert not_per_dim.duals["log_alpha_mean"].shape == (1,)
 
 
+@pytest.mark.slow
 def test_same_seed_same_metrics_and_round_equals_python_loop_of_sgd_steps():
     batches = _batches()
     s1, m1 = _round()(learning.init_learner(7, OBS, ACT, CFG), batches)
@@ -236,6 +237,7 @@ def test_same_seed_same_metrics_and_round_equals_python_loop_of_sgd_steps():
         )
 
 
+@pytest.mark.slow
 def test_vmap_over_two_agents_matches_separate_runs():
     states = [learning.init_learner(s, OBS, ACT, CFG) for s in (1, 2)]
     batches = [_batches(s) for s in (1, 2)]
@@ -248,6 +250,7 @@ def test_vmap_over_two_agents_matches_separate_runs():
             assert float(vmetrics[k][i]) == pytest.approx(float(m[k]), rel=1e-4, abs=1e-6)
 
 
+@pytest.mark.slow
 def test_polyak_target_moves_by_exactly_tau_and_duals_are_clamped():
     state = learning.init_learner(0, OBS, ACT, CFG)
     zeros = lambda t: jax.tree.map(jnp.zeros_like, t)
@@ -366,6 +369,7 @@ def _replay_batch(seed=0):
     return batch
 
 
+@pytest.mark.slow
 def test_critic_target_is_target_critic_on_target_actor_at_next_state_with_replay_discount():
     state = _distinct_targets(learning.init_learner(0, OBS, ACT, CFG))
     batch = _replay_batch()

@@ -264,6 +264,7 @@ def _strict_json(path):
         return json.load(f, parse_constant=reject)
 
 
+@pytest.mark.slow
 def test_evaluate_workdir_writes_metrics_and_figures(tiny_workdir):
     with pytest.warns(evaluate.EvaluationWarning, match="no rollout"):
         result = evaluate.evaluate_workdir(

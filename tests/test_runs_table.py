@@ -3,6 +3,8 @@
 import importlib.util
 import os
 
+import pytest
+
 from agents import training
 
 _SPEC = importlib.util.spec_from_file_location(
@@ -12,6 +14,7 @@ runs_table = importlib.util.module_from_spec(_SPEC)
 _SPEC.loader.exec_module(runs_table)
 
 
+@pytest.mark.slow
 def test_a_run_row_states_its_settings_against_the_study_preset(tmp_path):
     workdir = str(tmp_path / "run")
     training.train(

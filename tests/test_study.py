@@ -171,6 +171,7 @@ def test_report_reads_table_one_with_sampled_actions_and_the_settling_of_each_jo
     )
 
 
+@pytest.mark.slow
 def test_the_report_names_the_settings_of_its_study_directory(tmp_path):
     settings = dict(preset="protocol", overrides=["eval_episodes=50"], rollouts=500, runs=[])
     files.write_json_atomic(os.path.join(tmp_path, layout.SETTINGS_FILE), settings)
@@ -214,6 +215,7 @@ def test_aggregate_counts_converged_seeds_with_spread():
     assert cells["hybrid_pos_vel_id5"]["n_converged"] == 1
 
 
+@pytest.mark.slow
 def test_report_marks_not_converged_cells_budgets_and_spread(tmp_path):
     rs = []
     for k in (2, 3, 4, 5):

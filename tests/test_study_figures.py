@@ -3,6 +3,7 @@
 import os
 
 import numpy as np
+import pytest
 
 import arm_suite
 from analysis import study_figures
@@ -28,6 +29,7 @@ def _profile(workdir, rng, peak=0.4):
     )
 
 
+@pytest.mark.slow
 def test_every_figure_from_a_partial_synthetic_study(tmp_path):
     rng = np.random.default_rng(0)
     results = []
