@@ -271,6 +271,18 @@ def _spread(c, metric, digits=2):
     return text
 
 
+def third_phases(metrics: Mapping) -> str:
+    """' [E 6 %]': the third phase of each triphasic pair as a share (%) of the movement
+    (metrics.json's u_triphasic_third_phase); '' when no pair has one."""
+    phases = metrics.get("u_triphasic_third_phase") or {}
+    parts = [
+        f"{pair} {100 * float(share):.0f} %"
+        for pair, share in phases.items()
+        if share is not None and math.isfinite(float(share))
+    ]
+    return f" [{', '.join(parts)}]" if parts else ""
+
+
 def _budget(r) -> str:
     """'study, 1,200,000/4,000,000 steps, converged at 900,000' for the agents table."""
     steps, total = r.get("steps"), r.get("total_steps")
@@ -557,7 +569,9 @@ def write_report(
         "",
         "Training: preset, steps trained / budget, step at convergence. Success: evaluation "
         "rollouts reaching the fixed target; target: the training's last greedy success on "
-        "it. u_triphasic: score (triphasic pairs) and each pair's phase sequence S / B / E.",
+        "it. u_triphasic: score (triphasic pairs) and each pair's phase sequence S / B / E; "
+        "in brackets, each triphasic pair's third phase as a share of the movement (a closing "
+        "rise of a few per cent is read as a phase like a burst of a third of it).",
         "",
     ]
     rows = []
@@ -577,7 +591,8 @@ def write_report(
                 fmt_num(m.get("v_bell")),
                 fmt_num(m.get("v_bell_margin"), 3),
                 f"{fmt_num(m.get('u_triphasic'), 0)} ({fmt_num(m.get('u_triphasic_pairs'), 0)}) "
-                + " / ".join(sequence.get(k, "?") for k in ("S", "B", "E")),
+                + " / ".join(sequence.get(k, "?") for k in ("S", "B", "E"))
+                + third_phases(m),
                 fmt_num(m.get("movement_time"), 3),
                 fmt_num(s),
                 fmt_num(r.get("final_target_success")),

@@ -662,3 +662,10 @@ def test_killed_study_driver_leaves_no_job_process(tmp_path, how):
         assert "interrupted: stopping running jobs" in driver_out.read_text()
         assert "Traceback" not in err, err[-2000:]
         assert driver.returncode == 128 + signal.SIGTERM
+
+
+def test_the_agents_table_gives_each_triphasic_pairs_third_phase():
+    m = dict(u_triphasic_third_phase={"S": None, "B": 0.1616, "E": 0.0303})
+    assert report_lib.third_phases(m) == " [B 16 %, E 3 %]"
+    assert report_lib.third_phases(dict(u_triphasic_third_phase={"E": None})) == ""
+    assert report_lib.third_phases({}) == ""  # evaluated before the reading existed
