@@ -580,6 +580,8 @@ def write_report(
         fig = " ".join(
             f"[{os.path.splitext(os.path.basename(f))[0]}]({r['cell']}/seed_{r['seed']}/{f})"
             for f in r.get("figures", [])
+            # A results folder ships no figures: link only what this directory holds.
+            if os.path.exists(os.path.join(study_dir, r["cell"], f"seed_{r['seed']}", f))
         )
         sequence = m.get("u_triphasic_sequence") or {}
         rows.append(

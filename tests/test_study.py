@@ -669,3 +669,20 @@ def test_the_agents_table_gives_each_triphasic_pairs_third_phase():
     assert report_lib.third_phases(m) == " [B 16 %, E 3 %]"
     assert report_lib.third_phases(dict(u_triphasic_third_phase={"E": None})) == ""
     assert report_lib.third_phases({}) == ""  # evaluated before the reading existed
+
+
+@pytest.mark.slow
+def test_the_report_links_only_the_figures_its_folder_holds(tmp_path):
+    shipped, local = (
+        dict(
+            _result(cell, 0, p_line=0.95, u_triphasic=0, movement_time=0.3, success_rate=1.0),
+            figures=["evaluation/hand_paths.png"],
+        )
+        for cell in ("baseline_pos_id2", "baseline_pos_id3")
+    )
+    os.makedirs(tmp_path / "baseline_pos_id3" / "seed_0" / "evaluation")
+    (tmp_path / "baseline_pos_id3" / "seed_0" / "evaluation" / "hand_paths.png").write_bytes(b"")
+    with open(report_lib.write_report(str(tmp_path), [shipped, local], [])) as f:
+        report = f.read()
+    assert "(baseline_pos_id3/seed_0/evaluation/hand_paths.png)" in report
+    assert "(baseline_pos_id2/seed_0/evaluation/hand_paths.png)" not in report  # not shipped
