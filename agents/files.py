@@ -7,6 +7,7 @@ temporary name is unique to its writer (pid + random suffix), so two writers nev
 `fcntl.flock`, so the OS releases it when the holder dies, however it dies.
 """
 
+import contextlib
 import errno
 import fcntl
 import json
@@ -45,34 +46,34 @@ def replace_durably(tmp, path):
     fsync_dir(os.path.dirname(os.path.abspath(path)))
 
 
-def write_text_atomic(path, text):
-    """Writes `text` to `path` via a unique temporary file, fsync and rename."""
-    tmp = temp_path(path)
+@contextlib.contextmanager
+def _atomic_open(path, mode, suffix=TMP_SUFFIX):
+    """A new file (opened with `mode`, 'x' or 'xb') that replaces `path` durably when the block
+    ends; if the block raises, the temporary file is removed and `path` is untouched."""
+    tmp = temp_path(path, suffix=suffix)
     try:
-        with open(tmp, "x") as f:
-            f.write(text)
+        with open(tmp, mode) as f:
+            yield f
             f.flush()
             os.fsync(f.fileno())
         replace_durably(tmp, path)
     except BaseException:
         _remove_quietly(tmp)
         raise
+
+
+def write_text_atomic(path, text):
+    """Writes `text` to `path` via a unique temporary file, fsync and rename."""
+    with _atomic_open(path, "x") as f:
+        f.write(text)
 
 
 def write_npz_atomic(path, arrays, compressed=False):
     """Writes numpy `arrays` to `path` (.npz) via a unique temporary file, fsync and rename."""
     import numpy as np  # deferred: the rest of this module needs no numpy
 
-    tmp = temp_path(path, suffix=TMP_SUFFIX + ".npz")
-    try:
-        with open(tmp, "xb") as f:
-            (np.savez_compressed if compressed else np.savez)(f, **arrays)
-            f.flush()
-            os.fsync(f.fileno())
-        replace_durably(tmp, path)
-    except BaseException:
-        _remove_quietly(tmp)
-        raise
+    with _atomic_open(path, "xb", suffix=TMP_SUFFIX + ".npz") as f:
+        (np.savez_compressed if compressed else np.savez)(f, **arrays)
 
 
 def write_json_atomic(path, data, **dump_kwargs):

@@ -8,6 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from agents import workdir
 from agents.mpo import acting, learning, networks
 from agents.mpo.config import MPOConfig
 from agents.mpo.normalizer import MeanStd
@@ -215,15 +216,7 @@ def test_same_seed_same_metrics_and_round_equals_python_loop_of_sgd_steps():
         assert float(m1[k]) == float(m2[k]), k
     _, m3 = _round()(learning.init_learner(8, OBS, ACT, CFG), batches)
     assert float(m3["critic_loss"]) != float(m1["critic_loss"])
-    assert set(m1) >= {
-        "critic_loss",
-        "actor_loss",
-        "temperature",
-        "alpha_mean",
-        "alpha_std",
-        "policy_std",
-        "q_mean",
-    }
+    assert set(m1) >= set(workdir.METRIC_KEYS)  # every metric the log records
 
     state, per_step = learning.init_learner(7, OBS, ACT, CFG), []
     for i in range(ITERS):
