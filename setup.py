@@ -29,7 +29,7 @@ setuptools.setup(
     ],
     extras_require={
         "ray": ["ray[default]>=2.9"],
-        "test": ["pytest", "ray[default]>=2.9", "ruff>=0.6"],
+        "test": ["pytest", "pytest-xdist", "ray[default]>=2.9", "ruff>=0.6"],
     },
     entry_points={
         "console_scripts": [

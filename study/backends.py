@@ -445,6 +445,11 @@ class RayBackend:
         self._ray = ray
         self._owns = not ray.is_initialized()
         if self._owns:
+            if not address:
+                # Ray starts its workers at nice 15; on a machine doing anything else a local
+                # study's jobs (its whole work) would then starve. An existing cluster keeps
+                # its own setting, and so does a user who set this.
+                os.environ.setdefault("RAY_worker_niceness", "0")
             ray.init(
                 address=address or None,
                 include_dashboard=False,

@@ -558,8 +558,12 @@ def test_extension_budget_only_for_jobs_that_have_not_converged(tmp_path):
 # ----------------------------------------------------------------------------- Ray
 @pytest.mark.filterwarnings("ignore:os.fork:RuntimeWarning")  # ray.init's fork+exec
 @pytest.mark.slow
-def test_ray_backend_runs_two_cells(tmp_path):
+def test_ray_backend_runs_two_cells(tmp_path, monkeypatch):
     ray = pytest.importorskip("ray")
+    # The backend's own local cluster runs its workers at normal priority; this test starts
+    # the cluster itself, so it does the same (at Ray's nice 15 the jobs wait for any other
+    # test process on the machine).
+    monkeypatch.setenv("RAY_worker_niceness", "0")
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
         cells = ["baseline_pos_id2", "execution_noise_pos_id2"]
@@ -571,6 +575,20 @@ def test_ray_backend_runs_two_cells(tmp_path):
     for cell in cells:
         assert jobs.is_finished(jobs.job_dir(tmp_path, cell, 0))
     assert os.path.exists(out["report"])
+
+
+@pytest.mark.filterwarnings("ignore:os.fork:RuntimeWarning")
+@pytest.mark.slow
+def test_the_ray_backends_own_cluster_runs_jobs_at_the_drivers_priority(monkeypatch):
+    ray = pytest.importorskip("ray")
+    monkeypatch.setenv("RAY_worker_niceness", "15")  # so that teardown restores the original
+    monkeypatch.delenv("RAY_worker_niceness")
+    backend = backends.RayBackend(None, 1)
+    try:
+        niceness = ray.get(ray.remote(lambda: os.nice(0)).remote())
+    finally:
+        backend.close()
+    assert niceness == os.nice(0)
 
 
 # ----------------------------------------------------------------------------- driver kills
