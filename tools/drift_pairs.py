@@ -10,18 +10,20 @@ u_triphasic with its pairs' burst sequences, `A / B`, for one evaluation action.
 """
 
 import argparse
-import csv
 import os
+import sys
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+from analysis import drift as drift_lib  # noqa: E402
 
 
 def read_drift(run, action):
     """{steps_after_convergence: row} of run's drift.csv for one evaluation action."""
-    path = os.path.join(run, "drift.csv")
-    if not os.path.exists(path):
+    rows = drift_lib.read_drift(run)
+    if not rows:
         raise SystemExit(f"{run} has no drift.csv (python -m analysis.drift writes it)")
-    with open(path) as f:
-        rows = [r for r in csv.DictReader(f) if r["action"] == action]
-    return {int(r["steps_after_convergence"]): r for r in rows}
+    return {int(r["steps_after_convergence"]): r for r in rows if r["action"] == action}
 
 
 def _number(row, key, digits):
