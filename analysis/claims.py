@@ -155,6 +155,7 @@ class View:
 
     def __init__(self, means: Dict[Key, Dict[str, np.ndarray]], r_f_given, size):
         self._means, self._r_f_given, self.size = means, r_f_given, size
+        self.read = set()  # the cells whose values a claim's check has read: its evidence
 
     def has(self, metric, model, req, i) -> bool:
         return metric in self._means.get((model, req, i), {})
@@ -162,7 +163,10 @@ class View:
     def v(self, metric, model, req, i) -> np.ndarray:
         """(R,) cell means of `metric` (NaN: the cell is missing or the metric undefined)."""
         value = self._means.get((model, req, i), {}).get(metric)
-        return np.full(self.size, np.nan) if value is None else value
+        if value is None:
+            return np.full(self.size, np.nan)
+        self.read.add((model, req, i))
+        return value
 
     def ids(self, metric, model, req) -> List[int]:
         return [i for i in IDS if np.isfinite(self.v(metric, model, req, i)[0])]
@@ -171,6 +175,7 @@ class View:
         """(R,) R_F: as given, else the correlation of per-ID mean movement time with ID over
         >= 3 IDs (NaN when fewer)."""
         if (model, req) in self._r_f_given:
+            self.read.update(k for k in self._means if k[:2] == (model, req))
             value = self._r_f_given[(model, req)]
             return np.full(self.size, np.nan if value is None else value)
         ids = self.ids("movement_time", model, req)
@@ -884,12 +889,14 @@ def _fraction(claim, samples, rng, size, seeds=None) -> Tuple[float, List[str]]:
 
 def judge(claim: Claim, samples: Samples, replicates=REPLICATES, seed=0) -> Verdict:
     """The claim's verdict on `samples` (see the module docstring)."""
+    view = point_view(samples)
     try:
-        point, evidence = claim.check(point_view(samples))
+        point, evidence = claim.check(view)
     except NotRun as e:
         return Verdict(claim, "not run", f"needs {e}")
-    cells = len(samples.cells)
-    seeds = sum(samples.n_seeds.values())
+    # The cells and agents behind this verdict: those the claim read, not the whole study.
+    cells = len(view.read)
+    seeds = sum(samples.n_seeds[k] for k in view.read)
     if samples.exact or claim.counting:
         return Verdict(claim, "holds" if point[0] else "fails", evidence, None, cells, seeds)
     rng = np.random.default_rng(seed)

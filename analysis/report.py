@@ -9,7 +9,6 @@ Input: the finished jobs' result dicts (study.jobs.load_result: the training sum
 import csv
 import math
 import os
-import time
 from typing import Callable, Dict, List, Mapping, Optional, Sequence
 
 import numpy as np
@@ -459,7 +458,7 @@ def write_report(
         f"Study directory `{os.path.basename(study_dir)}`; preset `{settings.get('preset')}`, overrides "
         f"`{settings.get('overrides')}`, {settings.get('rollouts')} evaluation rollouts per "
         f"agent. {len(results)} finished job(s) over {len(cells)} cell(s), {len(failures)} "
-        f"failed in the latest run. Written {time.strftime('%Y-%m-%d %H:%M:%S')}."
+        f"failed in the latest run."
         + (f" Agents trained with preset(s) {', '.join(presets)}." if presets else "")
         + (
             f" Evaluation rollouts act with the deterministic action(s) {', '.join(actions)}"

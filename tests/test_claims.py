@@ -75,6 +75,20 @@ def test_holds_fails_undecided_and_not_run_with_the_seed_spread():
     needed = int(close.seeds_needed.split()[-1])
     assert 20 <= needed <= 100
     assert _verdict("P4", claims.from_results([])).status == "not run"
+
+
+def test_a_verdict_counts_the_cells_and_agents_its_claim_read():
+    # Two pos_vel seeds and one pos seed: R4 reads only pos cells, P4 every cell.
+    samples = claims.from_results(
+        [
+            _agent("baseline_pos_vel_id2", 0, p_line=0.95, v_bell=0.9),
+            _agent("baseline_pos_vel_id2", 1, p_line=0.96, v_bell=0.9),
+            _agent("baseline_pos_id2", 0, p_line=0.97, v_bell=float("nan")),
+        ]
+    )
+    r4, p4 = _verdict("R4", samples), _verdict("P4", samples)
+    assert (r4.cells, r4.seeds) == (1, 1)
+    assert (p4.cells, p4.seeds) == (2, 3)
     assert "needs" in _verdict("V2", _study([0.97, 0.98, 0.96])).evidence
 
 

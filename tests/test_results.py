@@ -51,10 +51,14 @@ def test_published_results_rebuild_a_lost_study_and_its_report(tmp_path):
     np.testing.assert_array_equal(trained(obs), shipped(obs))
 
     # The results folder's report from its files alone, nothing trained.
+    # The same files give the same report, byte for byte, so re-running the study over a
+    # finished results folder commits nothing new.
     table = (results_dir / "report.csv").read_text()
+    report = (results_dir / "report.md").read_text()
     (results_dir / "report.md").unlink()
     assert run.report_of(str(results_dir), log=print) == str(results_dir / "report.md")
     assert (results_dir / "report.csv").read_text() == table
+    assert (results_dir / "report.md").read_text() == report
 
     # A new machine: an empty study directory resumes from the results folder, and the job
     # counts as finished (not retrained); the report is the same.
