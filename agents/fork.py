@@ -3,7 +3,7 @@
 The study's levers are compared from one shared start: the 1e6 DEP-only warm-up steps of a
 `study`-preset run (~5 CPU-minutes) are the same whatever the learner does later, so a fork
 at step 1e6 with `--set mpo.hindsight_fraction=0.5` costs only the learning after it. A fork
-copies the checkpoint and the log rows up to its step and records a config.json whose
+copies the checkpoint, the log rows and the policy snapshots up to its step and records a config.json whose
 settings are the source's with the changes applied (and `forked_from`); `python -m
 agents.train --workdir NEW` then trains it like any resumed run. The source is not touched.
 
@@ -20,6 +20,7 @@ from absl import flags
 from agents import checkpoint as ckpt
 from agents import cli
 from agents import files
+from agents import policy as policy_lib
 from agents import workdir as workdir_lib
 from agents.config import apply_overrides, describe_fields
 from agents.loop import Trainer
@@ -72,6 +73,13 @@ def fork(source, destination, step=None, overrides=()):
             os.path.join(tmp, workdir_lib.CHECKPOINT_DIR, "LATEST"), f"step_{step}"
         )
         workdir_lib.write_log(tmp, workdir_lib.log_rows_until(source, step))
+        # The source's policy snapshots up to the fork are the fork's own past (its drift
+        # points before the fork step, analysis.drift), so they travel with it.
+        for snap in policy_lib.snapshot_steps(source):
+            if snap <= step:
+                path = policy_lib.snapshot_path(tmp, snap)
+                os.makedirs(os.path.dirname(path), exist_ok=True)
+                shutil.copy2(policy_lib.snapshot_path(source, snap), path)
         workdir_lib.write_config(
             tmp,
             dict(

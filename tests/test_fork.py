@@ -72,6 +72,24 @@ def test_a_fork_records_its_changes_and_origin(source, tmp_path):
     assert _log(destination)[1]["critic_loss"] != _log(source)[1]["critic_loss"]
 
 
+@pytest.mark.slow
+def test_a_fork_takes_the_sources_snapshots_up_to_its_step(tmp_path):
+    from agents import policy as policy_lib
+
+    source = str(tmp_path / "source")
+    training.train(source, env=ENV, preset="tiny", overrides=["snapshot_every=250"], progress=False)
+    assert policy_lib.snapshot_steps(source) == [250, 500, 750, 1000]
+    destination = str(tmp_path / "fork")
+    fork_lib.fork(source, destination, step=500, overrides=["total_steps=1500"])
+    assert policy_lib.snapshot_steps(destination) == [250, 500]
+    for step in (250, 500):
+        with open(policy_lib.snapshot_path(source, step), "rb") as a:
+            with open(policy_lib.snapshot_path(destination, step), "rb") as b:
+                assert a.read() == b.read()
+    training.train(destination, progress=False)
+    assert policy_lib.snapshot_steps(destination) == [250, 500, 750, 1000, 1250, 1500]
+
+
 @pytest.mark.parametrize(
     "kwargs, message",
     [
