@@ -424,6 +424,39 @@ def sampled_section(study_dir, results: Sequence[Mapping]) -> List[str]:
     ]
 
 
+def earlier_stop_section(study_dir, results: Sequence[Mapping]) -> List[str]:
+    """Markdown lines: the claims judged on each job read at its second-to-last drift point
+    (deterministic), beside the verdicts at the stop; [] when no job has two drift points.
+
+    Jobs stop at a fixed distance past their own convergence, so the harder cells train
+    longer; a verdict that holds at both points does not depend on where training stopped."""
+    from analysis import claims as claims_lib
+
+    earlier = [
+        x for x in (settling.drift_result(study_dir, r, "deterministic", -2) for r in results) if x
+    ]
+    if not earlier:
+        return []
+    kept = {(r["cell"], r["seed"]) for r in earlier}
+    at_stop = [r for r in results if (r["cell"], r["seed"]) in kept]
+    ours = {v.claim.id: v for v in claims_lib.judge_all(claims_lib.from_results(at_stop))}
+    offsets = sorted({r["metrics"]["steps_after_convergence"] for r in earlier})
+    changed = [
+        f"{v.claim.id} ({ours[v.claim.id].status} at the stop, {v.status} earlier)"
+        for v in claims_lib.judge_all(claims_lib.from_results(earlier))
+        if v.status != ours[v.claim.id].status
+    ]
+    return [
+        "Claims judged on the same "
+        f"{len(earlier)} agent(s) read at their previous drift point ("
+        + ", ".join(f"+{o / 1e6:g}M" for o in offsets)
+        + " after convergence) instead of at the stop, whose verdict changes: "
+        + ("; ".join(changed) if changed else "none")
+        + ".",
+        "",
+    ]
+
+
 def write_report(
     study_dir,
     results,
@@ -549,6 +582,7 @@ def write_report(
     md += claims_section(counted)
     md += sampled_section(study_dir, counted)
     md += settling.settling_section(study_dir, results)
+    md += earlier_stop_section(study_dir, counted)
     composites = study_figures.draw_all(study_dir, counted, log=log)
     if composites:
         md += [

@@ -75,13 +75,15 @@ def settling(rows: Sequence[Mapping]) -> Optional[Dict]:
     return out
 
 
-def sampled_result(study_dir, result: Mapping) -> Optional[Dict]:
-    """A copy of `result` whose metrics are its sampled evaluation at its last drift point,
-    or None when it has none. `metrics.evaluation.action` says 'sampled'."""
-    rows = job_rows(study_dir, result, "sampled")
-    if not rows:
+def drift_result(study_dir, result: Mapping, action: str, index: int = -1) -> Optional[Dict]:
+    """A copy of `result` whose metrics are its `action` ('deterministic' or 'sampled')
+    evaluation at drift point `index` (by step; -1: the last), or None when it has no such
+    point. `metrics.evaluation.action` names the action, `metrics.policy_steps` the
+    snapshot's step and `metrics.steps_after_convergence` its offset (steps)."""
+    rows = job_rows(study_dir, result, action)
+    if not -len(rows) <= index < len(rows):
         return None
-    row = rows[-1]
+    row = rows[index]
     metrics = dict(result.get("metrics") or {})
     for key in ("p_line", "v_bell", "u_triphasic", "movement_time", "movement_time_std"):
         metrics[key] = _float(row.get(key))
@@ -89,8 +91,15 @@ def sampled_result(study_dir, result: Mapping) -> Optional[Dict]:
     metrics["u_triphasic_pairs"] = _float(row.get("u_triphasic_pairs"))
     metrics["u_triphasic_rollout_fraction"] = _float(row.get("u_triphasic_rollout_fraction"))
     metrics["policy_steps"] = int(float(row["step"]))
-    metrics["evaluation"] = dict(metrics.get("evaluation") or {}, action="sampled")
+    metrics["steps_after_convergence"] = int(float(row.get("steps_after_convergence") or 0))
+    metrics["evaluation"] = dict(metrics.get("evaluation") or {}, action=action)
     return dict(result, metrics=metrics)
+
+
+def sampled_result(study_dir, result: Mapping) -> Optional[Dict]:
+    """A copy of `result` whose metrics are its sampled evaluation at its last drift point,
+    or None when it has none. `metrics.evaluation.action` says 'sampled'."""
+    return drift_result(study_dir, result, "sampled")
 
 
 def _fmt(values, digits):

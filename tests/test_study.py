@@ -171,6 +171,37 @@ def test_report_reads_table_one_with_sampled_actions_and_the_settling_of_each_jo
     )
 
 
+def test_claims_read_at_the_previous_drift_point_name_the_verdicts_that_depend_on_the_stop(
+    tmp_path,
+):
+    from analysis.drift import write_drift
+
+    results = []
+    for seed in range(3):
+        results.append(_result("baseline_pos_id2", seed, p_line=0.95, movement_time=0.3))
+        rows = [
+            dict(
+                step=1_400_000 + after,
+                steps_after_convergence=after,
+                action="deterministic",
+                success_rate=1.0,
+                p_line=p_line,
+                v_bell=float("nan"),
+                u_triphasic=0,
+                movement_time=0.3,
+            )
+            for after, p_line in ((800_000, 0.85), (1_600_000, 0.95))
+        ]
+        workdir = os.path.join(tmp_path, "baseline_pos_id2", f"seed_{seed}")
+        os.makedirs(workdir)
+        write_drift(workdir, rows)
+    (line,) = [x for x in report_lib.earlier_stop_section(str(tmp_path), results) if x]
+    # p_line 0.95 at the stop holds P4 (>= 0.9 everywhere); 0.85 at +0.8M fails it.
+    assert "same 3 agent(s) read at their previous drift point (+0.8M" in line
+    assert "P4 (holds at the stop, fails earlier)" in line
+    assert report_lib.earlier_stop_section(str(tmp_path / "none"), results) == []
+
+
 @pytest.mark.slow
 def test_the_report_names_the_settings_of_its_study_directory(tmp_path):
     settings = dict(preset="protocol", overrides=["eval_episodes=50"], rollouts=500, runs=[])
