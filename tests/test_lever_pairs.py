@@ -63,3 +63,13 @@ def test_two_pairs_mark_nothing_and_a_missing_point_is_named(tmp_path, capsys):
         lever_pairs.main(["--a", a[0], "--b", b[0], "--after", "800000"])
     with pytest.raises(SystemExit):
         lever_pairs.main(["--a", *a, "--b", b[0]])
+
+
+def test_the_same_runs_at_two_drift_points_give_the_drift_after_the_stop(tmp_path, capsys):
+    # Each run's v_bell at +1.6M against its own reading at convergence (+0): 0.83 - 0.9,
+    # 0.84 - 0.9, 0.85 - 0.9, so the drift is -0.06 on average.
+    runs = [_run(tmp_path, f"r{s}", 0.83 + s / 100, 1) for s in range(3)]
+    lever_pairs.main(["--a", *runs, "--b", *runs, "--after", "1600000", "--after_b", "0"])
+    out = capsys.readouterr().out
+    assert "| v_bell | 0.830, 0.840, 0.850 | 0.900, 0.900, 0.900 | -0.070, -0.060, -0.050 |" in out
+    assert "| u_triphasic | 3 of 3 | 3 of 3 | 0 of 3 pairs disagree |" in out

@@ -13,6 +13,10 @@ SD (the spread the difference is read against). A difference is marked *beyond t
 spread* when its interval excludes 0 and its mean exceeds both arms' seed SDs; with fewer
 than 3 pairs nothing is marked (one or two seeds are never a result). u_triphasic (0/1) is
 given as the count of seeds reading 1 per arm and the number of pairs that disagree.
+
+The same runs at two drift points measure how far the movement moves after the stop: `--a
+RUNS --b RUNS --after 3200000 --after_b 1600000` (A: each run at +3.2M, B: the same run at
++1.6M).
 """
 
 import argparse
@@ -117,12 +121,16 @@ def main(argv=None):
     parser.add_argument("--a", nargs="+", required=True, help="arm A's runs, one per seed")
     parser.add_argument("--b", nargs="+", required=True, help="arm B's runs, in A's seed order")
     parser.add_argument("--after", type=int, default=1600000, help="env steps past convergence")
+    parser.add_argument(
+        "--after_b", type=int, default=None, help="arm B's drift point (default: --after)"
+    )
     parser.add_argument("--action", default="deterministic", choices=("deterministic", "sampled"))
     args = parser.parse_args(argv)
     if len(args.a) != len(args.b):
         parser.error(f"--a has {len(args.a)} runs and --b {len(args.b)}: give one pair per seed")
     a = [point(r, args.after, args.action) for r in args.a]
-    b = [point(r, args.after, args.action) for r in args.b]
+    after_b = args.after if args.after_b is None else args.after_b
+    b = [point(r, after_b, args.action) for r in args.b]
     print(table(compare(a, b)))
 
 
