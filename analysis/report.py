@@ -494,6 +494,14 @@ def write_report(
         f"failed in the latest run."
         + (f" Agents trained with preset(s) {', '.join(presets)}." if presets else "")
         + (
+            " Only the `paper` preset is the paper's learner; the others depart from it"
+            " (hindsight relabelling, smaller networks, fewer updates per step: the"
+            " project's BUILD_NOTES.md lists each departure and what it was measured to do"
+            " to the movement)."
+            if any(p != "paper" for p in presets)
+            else ""
+        )
+        + (
             f" Evaluation rollouts act with the deterministic action(s) {', '.join(actions)}"
             " (mean: the Gaussian mean; executed_mean: the mean of the executed, clipped"
             " action)."

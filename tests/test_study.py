@@ -264,6 +264,12 @@ def test_report_marks_not_converged_cells_budgets_and_spread(tmp_path):
         )
     rs.append(_agent("baseline_pos_vel_id3", 1, p_line=0.94, v_bell=0.8, movement_time=0.5))
     report = open(report_lib.write_report(str(tmp_path), rs, [])).read()
+    # Agents of a preset other than the paper's: the report says they are not its learner.
+    assert "Only the `paper` preset is the paper's learner" in report.split("## Table I")[0]
+    for r in rs:
+        r["preset"] = "paper"
+    paper_only = open(report_lib.write_report(str(tmp_path), rs, [])).read()
+    assert "Only the `paper` preset" not in paper_only
     table_i = report.split("## Table I")[1].split("## Seed spread")[0]
     assert max(len(line) for line in table_i.splitlines() if line.startswith("|")) < 120
     row = next(line for line in table_i.splitlines() if line.startswith("| pos_vel     | p_line"))
