@@ -365,24 +365,31 @@ def claims_section(results: Sequence[Mapping]) -> List[str]:
     return md + [""]
 
 
+def _changed_verdicts(results, other, label, other_label) -> List[str]:
+    """The claims whose verdict on `other` (the same jobs read another way: another action,
+    another drift point) differs from theirs on the matching jobs of `results`, each as
+    'ID (<status> <label>, <status> <other_label>)'."""
+    from analysis import claims as claims_lib
+
+    kept = {(r["cell"], r["seed"]) for r in other}
+    same_jobs = [r for r in results if (r["cell"], r["seed"]) in kept]
+    ours = {v.claim.id: v for v in claims_lib.judge_all(claims_lib.from_results(same_jobs))}
+    return [
+        f"{v.claim.id} ({ours[v.claim.id].status} {label}, {v.status} {other_label})"
+        for v in claims_lib.judge_all(claims_lib.from_results(other))
+        if v.status != ours[v.claim.id].status
+    ]
+
+
 def sampled_section(study_dir, results: Sequence[Mapping]) -> List[str]:
     """Markdown lines: Table I read with sampled actions (each job's sampled evaluation at its
     last drift point, analysis.settling) and the claims whose verdict changes with the
     evaluation action; [] when no job has a sampled evaluation."""
-    from analysis import claims as claims_lib
-
     sampled = [x for x in (settling.sampled_result(study_dir, r) for r in results) if x]
     if not sampled:
         return []
     cells = aggregate(sampled)
-    kept = {(r["cell"], r["seed"]) for r in sampled}
-    deterministic = [r for r in results if (r["cell"], r["seed"]) in kept]
-    ours = {v.claim.id: v for v in claims_lib.judge_all(claims_lib.from_results(deterministic))}
-    changed = [
-        f"{v.claim.id} ({ours[v.claim.id].status} deterministic, {v.status} sampled)"
-        for v in claims_lib.judge_all(claims_lib.from_results(sampled))
-        if v.status != ours[v.claim.id].status
-    ]
+    changed = _changed_verdicts(results, sampled, "deterministic", "sampled")
     within = {}  # an agent's own movement-time spread over its rollouts, per cell
     for r in sampled:
         within.setdefault(r["cell"], []).append(as_float(r["metrics"].get("movement_time_std")))
@@ -430,22 +437,13 @@ def earlier_stop_section(study_dir, results: Sequence[Mapping]) -> List[str]:
 
     Jobs stop at a fixed distance past their own convergence, so the harder cells train
     longer; a verdict that holds at both points does not depend on where training stopped."""
-    from analysis import claims as claims_lib
-
     earlier = [
         x for x in (settling.drift_result(study_dir, r, "deterministic", -2) for r in results) if x
     ]
     if not earlier:
         return []
-    kept = {(r["cell"], r["seed"]) for r in earlier}
-    at_stop = [r for r in results if (r["cell"], r["seed"]) in kept]
-    ours = {v.claim.id: v for v in claims_lib.judge_all(claims_lib.from_results(at_stop))}
     offsets = sorted({r["metrics"]["steps_after_convergence"] for r in earlier})
-    changed = [
-        f"{v.claim.id} ({ours[v.claim.id].status} at the stop, {v.status} earlier)"
-        for v in claims_lib.judge_all(claims_lib.from_results(earlier))
-        if v.status != ours[v.claim.id].status
-    ]
+    changed = _changed_verdicts(results, earlier, "at the stop", "earlier")
     return [
         "Claims judged on the same "
         f"{len(earlier)} agent(s) read at their previous drift point ("
