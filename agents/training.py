@@ -17,6 +17,7 @@ import numpy as np
 
 from agents import checkpoint as ckpt
 from agents import files
+from agents import machine
 from agents import policy as policy_lib
 from agents import workdir as workdir_lib
 from agents.loop import Trainer
@@ -382,6 +383,7 @@ class TrainingRun:
             episodes=trainer.episodes,
             wall_s=self.wall(),
             cpu_s=self.cpu(),
+            cpu_kind=machine.cpu_kind(),  # of the process that finished the run
             final_eval_success=_number(last_row.get("eval_success")),
             final_target_success=_number(last_row.get("target_success")),
             final_eval_return=_number(last_row.get("eval_return")),

@@ -39,6 +39,7 @@ SUMMARY_KEYS = (
     "final_target_success",
     "stopped_early",
     "cpu_s",
+    "cpu_kind",
     "resumes",
     "resumes_exact",
 )
@@ -155,6 +156,7 @@ RESULT_COLUMNS = (
     "converged_cpu_s",
     "stopped_early",
     "cpu_s",
+    "cpu_kind",
     "updates",
     "train_wall_s",
     "eval_s",
@@ -166,6 +168,58 @@ RESULT_COLUMNS = (
     "figures",
     "error",
 )
+
+
+CPU_KIND_UNRECORDED = "CPU kind not recorded"
+"""The cost group of jobs whose summary.json predates its cpu_kind field."""
+
+
+def cost_by_cpu_kind(results):
+    """{cpu kind: [training CPU-s of each job]} over `results` (study.jobs.load_result dicts)
+    with a finite cpu_s, in first-seen order; jobs without a cpu_kind go under
+    CPU_KIND_UNRECORDED. A cost is only comparable within one CPU kind (agents.machine)."""
+    groups = {}
+    for r in results:
+        cpu_s = as_float(r.get("cpu_s"))
+        if math.isfinite(cpu_s):
+            groups.setdefault(r.get("cpu_kind") or CPU_KIND_UNRECORDED, []).append(cpu_s)
+    return groups
+
+
+def cost_paragraphs(results, cells=None, seeds=3):
+    """Markdown lines: the measured training cost, one paragraph per CPU kind, each with its
+    extrapolation to the full study (`cells` x `seeds` jobs; arm_suite.ALL by default) on 2
+    cores, 16 cores and a Ray cluster with a core per job."""
+    n_jobs = len(arm_suite.ALL if cells is None else cells) * seeds
+    groups = cost_by_cpu_kind(results)
+    if not groups:
+        return []
+    total = sum(sum(v) for v in groups.values())
+    n = sum(len(v) for v in groups.values())
+    md = [
+        f"Measured: {total / 3600:.1f} core-hours of training for {n} job(s). CPU time per "
+        "step differs severalfold between CPU kinds, so the cost and its extrapolation are "
+        "given per kind (the `cpu_kind` of each job's summary.json):",
+        "",
+    ]
+    for kind, values in groups.items():
+        per_job = float(np.mean(values)) / 3600
+        full = per_job * n_jobs
+        md += [
+            f"- {kind}: {len(values)} job(s), {sum(values) / 3600:.1f} core-hours, "
+            f"{per_job * 60:.1f} CPU-min per job (range {min(values) / 60:.1f}-"
+            f"{max(values) / 60:.1f}). At that mean the full study ({n_jobs} jobs) is "
+            f"{full:.0f} core-hours: {full / 2:.0f} h on 2 cores, {full / 16:.1f} h on 16 "
+            f"cores, and on a Ray cluster with a core per job about the slowest job "
+            f"({max(values) / 3600:.1f} h here)."
+        ]
+    md += [
+        "",
+        "These are extrapolations from the jobs finished so far: a partial study over-weights "
+        "the cells it holds (harder cells train longer).",
+        "",
+    ]
+    return md
 
 
 def _result_row(r):
@@ -696,20 +750,7 @@ def write_report(
     header = ("cell", "seeds", "training CPU-min", "training s", "env steps", "updates")
     header += ("converged at (median)", "evaluation s", "job s")
     md += [_md_table(header, rows) if rows else "(none finished)", ""]
-    measured = [as_float(r.get("cpu_s")) for r in results]
-    measured = [v for v in measured if math.isfinite(v)]
-    if measured:
-        per_job = float(np.mean(measured)) / 3600
-        full = per_job * len(arm_suite.ALL) * 3
-        md += [
-            f"Measured: {sum(measured) / 3600:.1f} core-hours of training for {len(measured)} "
-            f"job(s), {per_job * 60:.1f} CPU-min per job. At that mean, the full study "
-            f"({len(arm_suite.ALL)} cells x 3 seeds) is {full:.0f} core-hours: {full / 2:.0f} h "
-            f"on 2 cores, {full / 16:.1f} h on 16 cores, and on a Ray cluster with a core per "
-            f"job about the slowest job ({max(measured) / 3600:.1f} h here). An extrapolation "
-            "from the jobs finished so far: a partial study over-weights the cells it holds.",
-            "",
-        ]
+    md += cost_paragraphs(results)
 
     md += ["## Failures (latest run)", ""]
     if failures:

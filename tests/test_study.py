@@ -290,9 +290,38 @@ def test_report_marks_not_converged_cells_budgets_and_spread(tmp_path):
     compute = report.split("## Compute per cell")[1].split("\n## ")[0]
     assert "| baseline_pos_vel_id3 | 2 | 20.0 |" in compute  # 2 x 600 CPU-s
     assert "| 800,000 |" in compute
-    # 5 jobs, 4 x 600 + 2400 CPU-s: 1.33 core-hours, 16 CPU-min per job, 144 jobs 38 h.
-    assert "Measured: 1.3 core-hours of training for 5 job(s), 16.0 CPU-min per job" in compute
-    assert "the full study (48 cells x 3 seeds) is 38 core-hours: 19 h on 2 cores" in compute
+    # 5 jobs, 4 x 600 + 2400 CPU-s: 1.33 core-hours, 16 CPU-min per job, 144 jobs 38 h; their
+    # summaries predate cpu_kind, so they form one group of an unrecorded kind.
+    assert "Measured: 1.3 core-hours of training for 5 job(s)" in compute
+    assert "- CPU kind not recorded: 5 job(s), 1.3 core-hours, 16.0 CPU-min per job" in compute
+    assert "the full study (144 jobs) is 38 core-hours: 19 h on 2 cores" in compute
+
+
+def test_cost_is_extrapolated_per_cpu_kind():
+    """Jobs of two CPU kinds: each kind gets its own mean and extrapolation, not a blend."""
+    rs = [
+        dict(cpu_s=1800.0, cpu_kind="Fast CPU (family 26 model 2)"),
+        dict(cpu_s=600.0, cpu_kind="Fast CPU (family 26 model 2)"),
+        dict(cpu_s=3600.0 * 1.5, cpu_kind="Slow CPU (family 23 model 1)"),
+        dict(cpu_s=None, cpu_kind="Slow CPU (family 23 model 1)"),  # no cost: not counted
+        dict(cpu_s=120.0),
+    ]
+    groups = report_lib.cost_by_cpu_kind(rs)
+    assert list(groups) == [
+        "Fast CPU (family 26 model 2)",
+        "Slow CPU (family 23 model 1)",
+        report_lib.CPU_KIND_UNRECORDED,
+    ]
+    assert groups["Slow CPU (family 23 model 1)"] == [5400.0]
+    text = "\n".join(report_lib.cost_paragraphs(rs, cells=range(4), seeds=2))
+    assert "Measured: 2.2 core-hours of training for 4 job(s)" in text
+    # Fast: mean 20 CPU-min, 8 jobs -> 2.7 core-hours, 1 h on 2 cores; slowest 0.5 h.
+    assert "- Fast CPU (family 26 model 2): 2 job(s), 0.7 core-hours, 20.0 CPU-min per job" in text
+    assert "(range 10.0-30.0). At that mean the full study (8 jobs) is 3 core-hours" in text
+    # Slow: 90 CPU-min per job, 8 jobs -> 12 core-hours, 6 h on 2 cores, 0.8 h on 16.
+    assert "full study (8 jobs) is 12 core-hours: 6 h on 2 cores, 0.8 h on 16 cores" in text
+    assert "core per job about the slowest job (1.5 h here)" in text
+    assert report_lib.cost_paragraphs([dict(cpu_s=None)]) == []
 
 
 def _fake_job(

@@ -13,6 +13,7 @@ import pytest
 
 from agents import checkpoint as ckpt
 from agents import load_policy, policy as policy_lib, training
+from agents import machine
 from agents.config import apply_overrides
 from agents.presets import PRESETS
 
@@ -29,6 +30,7 @@ def test_short_run_writes_logs_checkpoint_and_policy(tmp_path):
     workdir = str(tmp_path / "run")
     summary = training.train(workdir, env=ENV, preset="tiny", progress=False)
     assert summary["steps"] == PRESETS["tiny"].total_steps
+    assert summary["cpu_kind"] == machine.cpu_kind()  # costs compare within one CPU kind
     rows = _rows(workdir)
     assert [int(r["step"]) for r in rows] == [500, 1000]
     for key in ("eval_success", "critic_loss", "temperature", "steps_per_s", "learner_share"):
