@@ -7,11 +7,15 @@ activations of the three agonist-antagonist pairs (flexor solid, extensor dashed
 line gives the agent's p_line, v_bell, u_triphasic and movement time beside Table I's.
 
     python -m analysis.agent_card --workdir results/baseline_pos_vel_id2/seed_0 --out card.png
+
+With `--compare OTHER_WORKDIR` a second agent (e.g. another learner's, on the same cell) is
+drawn into the same panels in thin dotted lines, with its own caption line: the two
+movements' shapes side by side.
 """
 
 import os
 import warnings
-from typing import Mapping, Optional
+from typing import Mapping, Optional, Tuple
 
 import numpy as np
 from absl import app, flags
@@ -42,7 +46,13 @@ def caption(result: Mapping) -> str:
     return " | ".join(parts)
 
 
-def agent_card_figure(result: Mapping, profiles: Mapping, title: Optional[str] = None):
+def agent_card_figure(
+    result: Mapping,
+    profiles: Mapping,
+    title: Optional[str] = None,
+    compare: Optional[Tuple[str, Mapping, Mapping]] = None,
+    label: str = "",
+):
     """The card's Figure (unsaved).
 
     Args:
@@ -50,6 +60,9 @@ def agent_card_figure(result: Mapping, profiles: Mapping, title: Optional[str] =
         metric values).
       profiles: profiles.npz arrays: mean_hand_position (P, 3) m, mean_speed (P,) m/s,
         mean_activation (P, 6) in metrics.MUSCLES order.
+      compare: (label, result, profiles) of a second agent drawn into the same panels (thin
+        dotted lines), or None.
+      label: the first agent's name in the legends and captions when `compare` is given.
     """
     fig = figures._new_figure((13.0, 3.9))
     ax_path, ax_speed, ax_muscle = (fig.add_subplot(1, 3, k + 1) for k in range(3))
@@ -58,6 +71,9 @@ def agent_card_figure(result: Mapping, profiles: Mapping, title: Optional[str] =
     target = figures.to_plot_frame(arm_suite.EVALUATION_TARGET)
     path = figures.to_plot_frame(np.asarray(profiles["mean_hand_position"], float))
     ax_path.plot(path[:, 0], path[:, 1], color="k", lw=2.0, label="mean hand path")
+    if compare is not None:
+        other = figures.to_plot_frame(np.asarray(compare[2]["mean_hand_position"], float))
+        ax_path.plot(other[:, 0], other[:, 1], ":", color="tab:orange", lw=2.0, label=compare[0])
     ax_path.plot(*zip(start, target), "--", color="tab:green", lw=1.0, label="straight line")
     radius = arm_suite.tolerance_for_index(int(result["index_of_difficulty"]))
     ax_path.add_patch(figures.Circle(tuple(target), radius, fill=False, color="tab:red"))
@@ -70,7 +86,11 @@ def agent_card_figure(result: Mapping, profiles: Mapping, title: Optional[str] =
 
     speed = np.asarray(profiles["mean_speed"], float)
     t = np.linspace(0.0, 1.0, len(speed))
-    ax_speed.plot(t, speed, color="k", lw=2.0, label="mean hand speed")
+    ax_speed.plot(t, speed, color="k", lw=2.0, label=label or "mean hand speed")
+    if compare is not None:
+        other = np.asarray(compare[2]["mean_speed"], float)
+        t_other = np.linspace(0.0, 1.0, len(other))
+        ax_speed.plot(t_other, other, ":", color="tab:orange", lw=2.0, label=compare[0])
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", metrics.MetricWarning)
         fit = metrics.fit_gaussian_profile(speed, dt=1.0 / (len(speed) - 1))
@@ -91,22 +111,35 @@ def agent_card_figure(result: Mapping, profiles: Mapping, title: Optional[str] =
     sequences = result.get("u_triphasic_sequence") or {}
     for pair, (flexor, extensor) in metrics.PAIRS.items():
         colour = PAIR_COLOURS.get(pair, "0.3")
-        label = f"{pair}: {sequences.get(pair, '?')}"
-        ax_muscle.plot(t, activation[:, column[flexor]], color=colour, lw=1.5, label=label)
+        pair_label = f"{pair}: {sequences.get(pair, '?')}"
+        ax_muscle.plot(t, activation[:, column[flexor]], color=colour, lw=1.5, label=pair_label)
         ax_muscle.plot(t, activation[:, column[extensor]], "--", color=colour, lw=1.2)
+    if compare is not None:
+        other = np.asarray(compare[2]["mean_activation"], float)
+        t_other = np.linspace(0.0, 1.0, len(other))
+        for pair, (flexor, extensor) in metrics.PAIRS.items():
+            colour = PAIR_COLOURS.get(pair, "0.3")
+            for muscle in (flexor, extensor):
+                ax_muscle.plot(t_other, other[:, column[muscle]], ":", color=colour, lw=0.9)
     ax_muscle.set_xlabel("normalised time")
     ax_muscle.set_ylabel("activation (flexor solid, extensor dashed)")
     ax_muscle.legend(fontsize=7, loc="upper right")
     ax_muscle.set_title("muscle pairs (triphasic F-E-F, as in humans)", fontsize=9)
 
-    fig.suptitle((title or result["env"]) + "\n" + caption(result), fontsize=9)
+    lines = [title or result["env"]]
+    if compare is None:
+        lines.append(caption(result))
+    else:  # solid: the first agent; dotted: the compared one
+        lines.append(f"{label or 'solid'}: {caption(result)}")
+        lines.append(f"{compare[0]} (dotted): {caption(compare[1])}")
+    fig.suptitle("\n".join(lines), fontsize=9)
     fig.tight_layout()
     return fig
 
 
-def write_card(workdir, out, title=None, evaluation=EVALUATION_DIR) -> str:
-    """Draws the card of the run at `workdir` into PNG `out`, from its `evaluation` folder
-    (default evaluation/; e.g. evaluation_policy_3000000 for a snapshot's)."""
+def read_evaluation(workdir, evaluation=EVALUATION_DIR):
+    """(metrics.json dict, profiles.npz arrays) of `workdir`'s `evaluation` folder; ValueError
+    naming what is missing and how to make it."""
     folder = os.path.join(workdir, evaluation)
     result = files.read_json(os.path.join(folder, "metrics.json"))
     profiles = load_profiles(folder)
@@ -120,8 +153,36 @@ def write_card(workdir, out, title=None, evaluation=EVALUATION_DIR) -> str:
             f"{workdir} has no readable {' or '.join(missing)} in {evaluation}/: evaluate "
             f"it first (python -m analysis.evaluate --workdir {workdir})"
         )
+    return result, profiles
+
+
+def write_card(
+    workdir,
+    out,
+    title=None,
+    evaluation=EVALUATION_DIR,
+    compare=None,
+    compare_evaluation=EVALUATION_DIR,
+    label="",
+    compare_label="",
+) -> str:
+    """Draws the card of the run at `workdir` into PNG `out`, from its `evaluation` folder
+    (default evaluation/; e.g. evaluation_policy_3000000 for a snapshot's). `compare`: a
+    second run's workdir drawn into the same panels from its `compare_evaluation` folder;
+    the two must be of the same cell (the panels share its start, target and tolerance)."""
+    result, profiles = read_evaluation(workdir, evaluation)
+    other = None
+    if compare:
+        other_result, other_profiles = read_evaluation(compare, compare_evaluation)
+        if other_result.get("env") != result.get("env"):
+            raise ValueError(
+                f"--compare must be a run of the same cell: {workdir} is "
+                f"{result.get('env')!r}, {compare} is {other_result.get('env')!r}"
+            )
+        other = (compare_label or compare, other_result, other_profiles)
     os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
-    return str(figures._save(agent_card_figure(result, profiles, title), out))
+    figure = agent_card_figure(result, profiles, title, compare=other, label=label or workdir)
+    return str(figures._save(figure, out))
 
 
 _WORKDIR = flags.DEFINE_string("workdir", None, "a run's workdir with evaluation/ files")
@@ -130,6 +191,14 @@ _TITLE = flags.DEFINE_string("title", None, "a title line (default the cell's na
 _EVALUATION = flags.DEFINE_string(
     "evaluation", EVALUATION_DIR, "the evaluation folder in the workdir to draw"
 )
+_COMPARE = flags.DEFINE_string(
+    "compare", None, "a second run of the same cell, drawn dotted into the same panels"
+)
+_COMPARE_EVALUATION = flags.DEFINE_string(
+    "compare_evaluation", EVALUATION_DIR, "the evaluation folder of --compare to draw"
+)
+_LABEL = flags.DEFINE_string("label", "", "the name of --workdir's agent (with --compare)")
+_COMPARE_LABEL = flags.DEFINE_string("compare_label", "", "the name of --compare's agent")
 
 
 def main(argv):
@@ -138,7 +207,18 @@ def main(argv):
         raise app.UsageError("--workdir is required: a run's folder with evaluation/ files")
     out = _OUT.value or os.path.join(_WORKDIR.value, "agent_card.png")
     try:
-        print(write_card(_WORKDIR.value, out, _TITLE.value, _EVALUATION.value))
+        print(
+            write_card(
+                _WORKDIR.value,
+                out,
+                _TITLE.value,
+                _EVALUATION.value,
+                compare=_COMPARE.value,
+                compare_evaluation=_COMPARE_EVALUATION.value,
+                label=_LABEL.value,
+                compare_label=_COMPARE_LABEL.value,
+            )
+        )
     except ValueError as error:
         raise app.UsageError(str(error)) from None
 

@@ -79,3 +79,37 @@ def test_a_run_without_profiles_says_what_is_missing_and_how_to_make_it(tmp_path
     os.remove(tmp_path / "evaluation" / "profiles.npz")
     with pytest.raises(ValueError, match=r"profiles\.npz.*analysis\.evaluate --workdir"):
         agent_card.write_card(str(tmp_path), str(tmp_path / "card.png"))
+
+
+def test_a_second_agent_of_the_same_cell_is_drawn_into_the_same_panels(tmp_path):
+    _evaluated_run(str(tmp_path / "a"))
+    _evaluated_run(str(tmp_path / "b"), p_line=0.912)
+    result, profiles = agent_card.read_evaluation(str(tmp_path / "a"))
+    other = agent_card.read_evaluation(str(tmp_path / "b"))
+    fig = agent_card.agent_card_figure(
+        result, profiles, compare=("paper learner",) + other, label="study learner"
+    )
+    ax_path, ax_speed, ax_muscle = fig.axes
+    # one more line per panel (two per muscle pair); both agents named with their metrics
+    assert len(ax_speed.get_lines()) == 3  # both means and the first agent's Gaussian fit
+    assert len(ax_muscle.get_lines()) == 12
+    title = fig._suptitle.get_text()
+    assert (
+        "study learner: p_line 0.987" in title and "paper learner (dotted): p_line 0.912" in title
+    )
+    out = agent_card.write_card(
+        str(tmp_path / "a"), str(tmp_path / "pair.png"), compare=str(tmp_path / "b")
+    )
+    assert os.path.getsize(out) > 20_000
+
+
+def test_comparing_runs_of_different_cells_is_refused(tmp_path):
+    _evaluated_run(str(tmp_path / "a"))
+    _evaluated_run(str(tmp_path / "b"))
+    metrics_path = tmp_path / "b" / "evaluation" / "metrics.json"
+    other = json.loads(metrics_path.read_text())
+    metrics_path.write_text(json.dumps(dict(other, env="hybrid_pos_vel_id4")))
+    with pytest.raises(ValueError, match="same cell.*hybrid_pos_vel_id3.*hybrid_pos_vel_id4"):
+        agent_card.write_card(
+            str(tmp_path / "a"), str(tmp_path / "c.png"), compare=str(tmp_path / "b")
+        )
