@@ -29,6 +29,9 @@ def _run(root):
     _write(os.path.join(workdir, "checkpoints", "step_1.npz"))  # never kept
     _write(os.path.join(workdir, "evaluation_policy_200", "metrics.json"))
     _write(os.path.join(workdir, "evaluation_policy_200_sampled", "profiles.npz"))
+    _write(os.path.join(workdir, "evaluation", "metrics.json"))
+    _write(os.path.join(workdir, "evaluation_executed_mean", "profiles.npz"))
+    _write(os.path.join(workdir, "evaluation_executed_mean", "rollouts.npz"))  # never kept
     _write(os.path.join(workdir, "drift.csv"), "step,action\n200,deterministic\n200,sampled\n")
     for step in (100, 200):
         _write(snapshot_path(workdir, step))
@@ -50,6 +53,8 @@ def test_a_kept_run_holds_its_small_files_and_the_snapshots_its_drift_names(tmp_
             "policy.npz",
             os.path.join("evaluation_policy_200", "metrics.json"),
             os.path.join("evaluation_policy_200_sampled", "profiles.npz"),
+            os.path.join("evaluation", "metrics.json"),
+            os.path.join("evaluation_executed_mean", "profiles.npz"),
             os.path.relpath(snapshot_path(workdir, 200), workdir),  # not step 100's
         ]
     )

@@ -3,9 +3,10 @@ r"""Keeps an experiment run's small files in the repository before its machine i
   python tools/keep_run.py WORKDIR experiments/relabelling_and_drift_2026-12/hindsight_0
 
 copies into `<dest>/<cell>/seed_<s>/` what `experiments/README.md` lists for a kept run: its
-`config.json`, `log.csv`, `summary.json` (once finished), `policy.npz`, `drift.csv`, every
-snapshot evaluation `analysis.drift` wrote (`evaluation_policy_<step>[_sampled]/metrics.json`
-and `profiles.npz`) and the policy snapshots of the steps drift.csv names (~100 KB each).
+`config.json`, `log.csv`, `summary.json` (once finished), `policy.npz`, `drift.csv`, the
+`metrics.json` and `profiles.npz` of every evaluation folder (`evaluation/`, the snapshot
+evaluations `analysis.drift` wrote, `evaluation_policy_<step>[_sampled]/`, and any other
+`evaluation_*/`) and the policy snapshots of the steps drift.csv names (~100 KB each).
 Checkpoints (~0.4 GB, mostly replay) are not kept.  Files already there are replaced.
 Prints the paths written.
 """
@@ -35,7 +36,9 @@ def files_to_keep(workdir):
     """(relative path) of every file of `workdir` that a kept run holds and that exists."""
     keep = [name for name in TOP_FILES if os.path.exists(os.path.join(workdir, name))]
     for name in sorted(os.listdir(workdir)):
-        if name.startswith("evaluation_policy_") and os.path.isdir(os.path.join(workdir, name)):
+        # evaluation/ (the final policy's), evaluation_policy_<step>[_sampled]/ (analysis.drift's)
+        # and any other evaluation folder (`analysis.evaluate --out evaluation_<what>`)
+        if name.startswith("evaluation") and os.path.isdir(os.path.join(workdir, name)):
             for item in EVALUATION_FILES:
                 if os.path.exists(os.path.join(workdir, name, item)):
                     keep.append(os.path.join(name, item))
