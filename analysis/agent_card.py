@@ -70,7 +70,8 @@ def agent_card_figure(
     start = figures.to_plot_frame(arm_suite.START_HAND)
     target = figures.to_plot_frame(arm_suite.EVALUATION_TARGET)
     path = figures.to_plot_frame(np.asarray(profiles["mean_hand_position"], float))
-    ax_path.plot(path[:, 0], path[:, 1], color="k", lw=2.0, label="mean hand path")
+    path_label = label if compare is not None and label else "mean hand path"
+    ax_path.plot(path[:, 0], path[:, 1], color="k", lw=2.0, label=path_label)
     if compare is not None:
         other = figures.to_plot_frame(np.asarray(compare[2]["mean_hand_position"], float))
         ax_path.plot(other[:, 0], other[:, 1], ":", color="tab:orange", lw=2.0, label=compare[0])
