@@ -11,6 +11,11 @@ convergence step (`--after_convergence`):
       --rollouts 1000 --both
 
 `--both` evaluates each snapshot with the deterministic action and with sampled actions.
+`--actions` names them instead, from ACTIONS: besides the run's own deterministic action and
+sampled actions, a named deterministic action (`mean`: the Gaussian mean; `executed_mean`:
+the mean of the executed, clipped action), so that runs whose presets act differently when
+evaluated (e.g. the `paper` preset's `mean` and the study's `executed_mean`) can be read
+with the same action.
 """
 
 import csv
@@ -23,6 +28,9 @@ from agents import workdir as workdir_lib
 from agents.files import write_text_atomic
 
 DRIFT_FILE = "drift.csv"
+ACTIONS = ("deterministic", "sampled", "mean", "executed_mean")
+"""Evaluation actions of drift rows: the run's own greedy action, sampled actions, and the
+two named greedy actions (agents.policy's `greedy_action`)."""
 COLUMNS = (
     "step",
     "steps_after_convergence",
@@ -93,29 +101,31 @@ def drift(
     actions: Sequence[str] = ("deterministic",),
     seed: int = 0,
 ) -> List[Dict]:
-    """Evaluates the snapshots of `steps` (absolute env steps) with each of `actions`
-    ('deterministic': the run's greedy action; 'sampled'); each evaluation is kept in
-    `<workdir>/evaluation_policy_<step>[_sampled]/`.  Returns one row (COLUMNS) per step and
-    action."""
+    """Evaluates the snapshots of `steps` (absolute env steps) with each of `actions` (from
+    ACTIONS: 'deterministic', the run's greedy action; 'sampled'; 'mean' or 'executed_mean',
+    that greedy action); each evaluation is kept in
+    `<workdir>/evaluation_policy_<step>[_<action>]/` (no suffix for 'deterministic').
+    Returns one row (COLUMNS) per step and action."""
     from analysis.evaluate import evaluate_workdir, evaluation_dir
 
     for action in actions:
-        if action not in ("deterministic", "sampled"):
-            raise ValueError(f"action must be 'deterministic' or 'sampled', got {action!r}")
+        if action not in ACTIONS:
+            raise ValueError(f"action must be one of {', '.join(ACTIONS)}; got {action!r}")
     start = converged_step(workdir)
     rows = []
     for step in steps:
         for action in actions:
-            out = evaluation_dir(step) + ("_sampled" if action == "sampled" else "")
+            out = evaluation_dir(step) + ("" if action == "deterministic" else f"_{action}")
             metrics = evaluate_workdir(
                 workdir,
                 num_rollouts=num_rollouts,
-                deterministic=action == "deterministic",
+                deterministic=action != "sampled",
                 seed=seed,
                 video=False,
                 progress=False,
                 policy_step=step,
                 out_dir=out,
+                greedy_action=action if action in ("mean", "executed_mean") else None,
             )
             rows.append(_row(metrics, step, start, action))
     return rows
@@ -168,6 +178,9 @@ def main(argv=None):
         )
         flags.DEFINE_integer("rollouts", 1000, "evaluation rollouts per snapshot and action")
         flags.DEFINE_bool("both", False, "also evaluate with sampled actions")
+        flags.DEFINE_list(
+            "actions", [], f"evaluation actions instead of --both, from {', '.join(ACTIONS)}"
+        )
         flags.DEFINE_integer("seed", 0, "seed of the rollouts")
 
     def body():
@@ -177,6 +190,13 @@ def main(argv=None):
             raise app.UsageError("give --steps or --after_convergence")
         steps = resolve_steps(FLAGS.workdir, FLAGS.steps, FLAGS.after_convergence)
         actions = ("deterministic", "sampled") if FLAGS.both else ("deterministic",)
+        if FLAGS.actions:
+            unknown = [a for a in FLAGS.actions if a not in ACTIONS]
+            if unknown:
+                raise app.UsageError(
+                    f"--actions: unknown {', '.join(unknown)}; valid: {', '.join(ACTIONS)}"
+                )
+            actions = tuple(FLAGS.actions)
         rows = drift(FLAGS.workdir, steps, FLAGS.rollouts, actions, FLAGS.seed)
         path = write_drift(FLAGS.workdir, rows)
         for row in rows:

@@ -68,8 +68,25 @@ def test_drift_rows_per_step_and_action_merge_into_one_file(snapshot_run):
         ("500", "sampled"),
         ("1000", "deterministic"),
     ]
-    with pytest.raises(ValueError, match="'deterministic' or 'sampled'"):
+    with pytest.raises(ValueError, match="one of deterministic, sampled, mean, executed_mean"):
         drift.drift(snapshot_run, [500], actions=("greedy",))
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning")
+@pytest.mark.slow
+def test_a_named_greedy_action_is_evaluated_beside_the_runs_own(snapshot_run):
+    # The tiny preset's own deterministic action is the Gaussian mean; `executed_mean` reads
+    # the same snapshot with the study's, in a folder and a drift row of its own.
+    rows = drift.drift(snapshot_run, [500], num_rollouts=2, actions=("executed_mean",))
+    assert [(r["step"], r["action"]) for r in rows] == [(500, "executed_mean")]
+    folder = os.path.join(snapshot_run, "evaluation_policy_500_executed_mean")
+    saved = json.load(open(os.path.join(folder, "metrics.json")))
+    assert saved["evaluation"]["greedy_action"] == "executed_mean"
+    assert saved["evaluation"]["deterministic"] is True
+    own = drift.drift(snapshot_run, [500], num_rollouts=2)[0]
+    assert own["action"] == "deterministic"
+    own_saved = json.load(open(os.path.join(snapshot_run, "evaluation_policy_500", "metrics.json")))
+    assert own_saved["evaluation"]["greedy_action"] == "mean"
 
 
 @pytest.mark.filterwarnings("ignore::UserWarning")

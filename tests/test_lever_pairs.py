@@ -73,3 +73,27 @@ def test_the_same_runs_at_two_drift_points_give_the_drift_after_the_stop(tmp_pat
     out = capsys.readouterr().out
     assert "| v_bell | 0.830, 0.840, 0.850 | 0.900, 0.900, 0.900 | -0.070, -0.060, -0.050 |" in out
     assert "| u_triphasic | 3 of 3 | 3 of 3 | 0 of 3 pairs disagree |" in out
+
+
+def test_arm_b_can_be_read_with_another_action(tmp_path, capsys):
+    # B's runs carry an executed_mean row (another learner read with A's deterministic
+    # action); --action_b picks it, while A keeps its own deterministic rows.
+    a = [_run(tmp_path, f"a{s}", 0.83, 1) for s in range(3)]
+    b = []
+    for s in range(3):
+        run = _run(tmp_path, f"b{s}", 0.70, 0)
+        with open(os.path.join(run, "drift.csv"), "a") as f:
+            f.write(f"1800000,400000,executed_mean,0.99,{0.80 + s / 100},1,0.32\n")
+        b.append(run)
+    lever_pairs.main(
+        ["--a", *a, "--b", *b, "--after", "1600000", "--after_b", "400000"]
+        + ["--action_b", "executed_mean"]
+    )
+    out = capsys.readouterr().out
+    assert "| v_bell | 0.830, 0.830, 0.830 | 0.800, 0.810, 0.820 |" in out
+    assert "| u_triphasic | 3 of 3 | 3 of 3 | 0 of 3 pairs disagree |" in out
+    with pytest.raises(SystemExit, match="no sampled drift point at \\+400000"):
+        lever_pairs.main(
+            ["--a", *a, "--b", *b, "--after", "1600000", "--after_b", "400000"]
+            + ["--action_b", "sampled"]
+        )

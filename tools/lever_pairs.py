@@ -16,7 +16,9 @@ given as the count of seeds reading 1 per arm and the number of pairs that disag
 
 The same runs at two drift points measure how far the movement moves after the stop: `--a
 RUNS --b RUNS --after 3200000 --after_b 1600000` (A: each run at +3.2M, B: the same run at
-+1.6M).
++1.6M). Two learners at their own stops, read with the same deterministic action: `--a
+results/baseline_pos_vel_id2/seed_0 --after 1600000 --b PAPER_RUN --after_b 400000
+--action_b executed_mean` (the `paper` preset's own deterministic action is the mean).
 """
 
 import argparse
@@ -124,13 +126,20 @@ def main(argv=None):
     parser.add_argument(
         "--after_b", type=int, default=None, help="arm B's drift point (default: --after)"
     )
-    parser.add_argument("--action", default="deterministic", choices=("deterministic", "sampled"))
+    parser.add_argument("--action", default="deterministic", choices=drift_lib.ACTIONS)
+    parser.add_argument(
+        "--action_b",
+        default=None,
+        choices=drift_lib.ACTIONS,
+        help="arm B's evaluation action (default: --action), e.g. executed_mean for a run "
+        "whose own deterministic action differs from arm A's",
+    )
     args = parser.parse_args(argv)
     if len(args.a) != len(args.b):
         parser.error(f"--a has {len(args.a)} runs and --b {len(args.b)}: give one pair per seed")
     a = [point(r, args.after, args.action) for r in args.a]
     after_b = args.after if args.after_b is None else args.after_b
-    b = [point(r, after_b, args.action) for r in args.b]
+    b = [point(r, after_b, args.action_b or args.action) for r in args.b]
     print(table(compare(a, b)))
 
 
