@@ -308,8 +308,15 @@ def _r1(view):
                 per_metric.append(np.nanmean(values, axis=0))  # NaN: undefined at every ID
         if np.isfinite(per_metric[0][0]):
             scores[(model, req)] = per_metric + [view.r_f(model, req)]
-    if len(scores) < 2:
-        raise NotRun("two or more model x requirement combinations")
+    # "The most realistic" is a rank among all 12 combinations, each averaged over its four
+    # IDs: a rank among the combinations trained so far, or over some of their IDs (metrics
+    # move with ID), would answer another question.
+    whole = [g for g in _groups() if all(np.isfinite(view.v("p_line", *g, i)[0]) for i in IDS)]
+    if len(whole) < len(_groups()):
+        raise NotRun(
+            f"all {len(_groups())} model x requirement combinations at all {len(IDS)} IDs "
+            f"(has {len(whole)})"
+        )
     groups = list(scores)
     # Per metric, rank the combinations (1 = best; undefined = last), then average the ranks.
     mean_rank = {g: np.zeros(view.size) for g in groups}

@@ -235,3 +235,18 @@ def test_the_r_f_claims_follow_the_tables_r_f():
     verdicts = {v.claim.id: v.status for v in claims.judge_all(samples)}
     assert verdicts["F4"] == "fails" and verdicts["F1"] == "fails"
     assert verdicts["F2"] == "holds"  # optimality principles still leads on average
+
+
+def test_the_most_realistic_combination_is_only_ranked_among_all_twelve():
+    # hybrid pos_vel_acc beside one other whole group: ranking among the two would answer
+    # another question than the paper's "of the 12", so the claim waits for all of them.
+    agents = []
+    for model, req in (("hybrid", "pos_vel_acc"), ("baseline", "pos_vel")):
+        for k in (2, 3, 4, 5):
+            for s in range(3):
+                agents.append(
+                    _agent(f"{model}_{req}_id{k}", s, p_line=0.95, v_bell=0.9, u_triphasic=1)
+                )
+    verdict = _verdict("R1", claims.from_results(agents))
+    assert verdict.status == "not run"
+    assert "all 12 model x requirement combinations at all 4 IDs (has 2)" in verdict.evidence
