@@ -70,8 +70,9 @@ def agent_card_figure(
     start = figures.to_plot_frame(arm_suite.START_HAND)
     target = figures.to_plot_frame(arm_suite.EVALUATION_TARGET)
     path = figures.to_plot_frame(np.asarray(profiles["mean_hand_position"], float))
-    path_label = label if compare is not None and label else "mean hand path"
-    ax_path.plot(path[:, 0], path[:, 1], color="k", lw=2.0, label=path_label)
+    # Without a second agent the legends name the curves, not the agent.
+    name = label if compare is not None and label else None
+    ax_path.plot(path[:, 0], path[:, 1], color="k", lw=2.0, label=name or "mean hand path")
     if compare is not None:
         other = figures.to_plot_frame(np.asarray(compare[2]["mean_hand_position"], float))
         ax_path.plot(other[:, 0], other[:, 1], ":", color="tab:orange", lw=2.0, label=compare[0])
@@ -87,11 +88,11 @@ def agent_card_figure(
 
     speed = np.asarray(profiles["mean_speed"], float)
     t = np.linspace(0.0, 1.0, len(speed))
-    ax_speed.plot(t, speed, color="k", lw=2.0, label=label or "mean hand speed")
+    ax_speed.plot(t, speed, color="k", lw=2.0, label=name or "mean hand speed")
     if compare is not None:
-        other = np.asarray(compare[2]["mean_speed"], float)
-        t_other = np.linspace(0.0, 1.0, len(other))
-        ax_speed.plot(t_other, other, ":", color="tab:orange", lw=2.0, label=compare[0])
+        other_speed = np.asarray(compare[2]["mean_speed"], float)
+        t_other = np.linspace(0.0, 1.0, len(other_speed))
+        ax_speed.plot(t_other, other_speed, ":", color="tab:orange", lw=2.0, label=compare[0])
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", metrics.MetricWarning)
         fit = metrics.fit_gaussian_profile(speed, dt=1.0 / (len(speed) - 1))
@@ -108,6 +109,9 @@ def agent_card_figure(
     ax_speed.set_title("speed profile (bell-shaped, as in humans)", fontsize=9)
 
     activation = np.asarray(profiles["mean_activation"], float)
+    if compare is not None:
+        other_activation = np.asarray(compare[2]["mean_activation"], float)
+        t_other = np.linspace(0.0, 1.0, len(other_activation))
     column = {m: i for i, m in enumerate(metrics.MUSCLES)}
     sequences = result.get("u_triphasic_sequence") or {}
     for pair, (flexor, extensor) in metrics.PAIRS.items():
@@ -115,13 +119,11 @@ def agent_card_figure(
         pair_label = f"{pair}: {sequences.get(pair, '?')}"
         ax_muscle.plot(t, activation[:, column[flexor]], color=colour, lw=1.5, label=pair_label)
         ax_muscle.plot(t, activation[:, column[extensor]], "--", color=colour, lw=1.2)
-    if compare is not None:
-        other = np.asarray(compare[2]["mean_activation"], float)
-        t_other = np.linspace(0.0, 1.0, len(other))
-        for pair, (flexor, extensor) in metrics.PAIRS.items():
-            colour = PAIR_COLOURS.get(pair, "0.3")
+        if compare is not None:
             for muscle in (flexor, extensor):
-                ax_muscle.plot(t_other, other[:, column[muscle]], ":", color=colour, lw=0.9)
+                ax_muscle.plot(
+                    t_other, other_activation[:, column[muscle]], ":", color=colour, lw=0.9
+                )
     ax_muscle.set_xlabel("normalised time")
     ax_muscle.set_ylabel("activation (flexor solid, extensor dashed)")
     ax_muscle.legend(fontsize=7, loc="upper right")

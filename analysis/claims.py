@@ -297,27 +297,24 @@ class Claim:
 
 
 def _r1(view):
-    if not any(np.isfinite(view.v("p_line", "hybrid", "pos_vel_acc", i)[0]) for i in IDS):
-        raise NotRun("a hybrid pos_vel_acc cell")
+    # "The most realistic" is a rank among all 12 combinations, each averaged over its four
+    # IDs: a rank among the combinations trained so far, or over some of their IDs (metrics
+    # move with ID), would answer another question.
+    groups = _groups()
+    whole = [g for g in groups if all(np.isfinite(view.v("p_line", *g, i)[0]) for i in IDS)]
+    if len(whole) < len(groups):
+        raise NotRun(
+            f"all {len(groups)} model x requirement combinations at all {len(IDS)} IDs "
+            f"(has {len(whole)})"
+        )
     scores = {}
-    for model, req in _groups():
+    for model, req in groups:
         per_metric = []
         for metric in ("p_line", "v_bell", "u_triphasic"):
             values = np.stack([view.v(metric, model, req, i) for i in IDS])
             with _quiet():
                 per_metric.append(np.nanmean(values, axis=0))  # NaN: undefined at every ID
-        if np.isfinite(per_metric[0][0]):
-            scores[(model, req)] = per_metric + [view.r_f(model, req)]
-    # "The most realistic" is a rank among all 12 combinations, each averaged over its four
-    # IDs: a rank among the combinations trained so far, or over some of their IDs (metrics
-    # move with ID), would answer another question.
-    whole = [g for g in _groups() if all(np.isfinite(view.v("p_line", *g, i)[0]) for i in IDS)]
-    if len(whole) < len(_groups()):
-        raise NotRun(
-            f"all {len(_groups())} model x requirement combinations at all {len(IDS)} IDs "
-            f"(has {len(whole)})"
-        )
-    groups = list(scores)
+        scores[(model, req)] = per_metric + [view.r_f(model, req)]
     # Per metric, rank the combinations (1 = best; undefined = last), then average the ranks.
     mean_rank = {g: np.zeros(view.size) for g in groups}
     for k in range(4):

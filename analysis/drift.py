@@ -26,9 +26,10 @@ from typing import Dict, List, Optional, Sequence
 
 from agents import workdir as workdir_lib
 from agents.files import write_text_atomic
+from agents.mpo.acting import GREEDY_ACTIONS
 
 DRIFT_FILE = "drift.csv"
-ACTIONS = ("deterministic", "sampled", "mean", "executed_mean")
+ACTIONS = ("deterministic", "sampled") + tuple(GREEDY_ACTIONS)
 """Evaluation actions of drift rows: the run's own greedy action, sampled actions, and the
 two named greedy actions (agents.policy's `greedy_action`)."""
 COLUMNS = (
@@ -125,7 +126,7 @@ def drift(
                 progress=False,
                 policy_step=step,
                 out_dir=out,
-                greedy_action=action if action in ("mean", "executed_mean") else None,
+                greedy_action=action if action in GREEDY_ACTIONS else None,
             )
             rows.append(_row(metrics, step, start, action))
     return rows
@@ -190,12 +191,7 @@ def main(argv=None):
             raise app.UsageError("give --steps or --after_convergence")
         steps = resolve_steps(FLAGS.workdir, FLAGS.steps, FLAGS.after_convergence)
         actions = ("deterministic", "sampled") if FLAGS.both else ("deterministic",)
-        if FLAGS.actions:
-            unknown = [a for a in FLAGS.actions if a not in ACTIONS]
-            if unknown:
-                raise app.UsageError(
-                    f"--actions: unknown {', '.join(unknown)}; valid: {', '.join(ACTIONS)}"
-                )
+        if FLAGS.actions:  # drift() names an unknown one and the valid ones
             actions = tuple(FLAGS.actions)
         rows = drift(FLAGS.workdir, steps, FLAGS.rollouts, actions, FLAGS.seed)
         path = write_drift(FLAGS.workdir, rows)

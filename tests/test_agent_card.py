@@ -113,3 +113,15 @@ def test_comparing_runs_of_different_cells_is_refused(tmp_path):
         agent_card.write_card(
             str(tmp_path / "a"), str(tmp_path / "c.png"), compare=str(tmp_path / "b")
         )
+
+
+def test_a_single_card_names_its_curves_not_its_workdir(tmp_path):
+    # write_card passes the workdir as the agent's label; without --compare the legends keep
+    # naming the curves.
+    _evaluated_run(str(tmp_path))
+    result, profiles = agent_card.read_evaluation(str(tmp_path))
+    fig = agent_card.agent_card_figure(result, profiles, label=str(tmp_path))
+    ax_path, ax_speed, _ = fig.axes
+    assert ax_path.get_legend_handles_labels()[1][0] == "mean hand path"
+    assert ax_speed.get_legend_handles_labels()[1][0] == "mean hand speed"
+    assert str(tmp_path) not in fig._suptitle.get_text()
