@@ -15,11 +15,15 @@ Nothing here imports JAX; only the file layout of agents.workdir and study.jobs 
 import os
 import shutil
 import subprocess
+import time
 from typing import List, Optional
 
 from agents import workdir as workdir_lib
 from agents.files import replace_durably, temp_path
 from study.layout import SETTINGS_FILE
+
+# Seconds to wait before each retry of a git command that found the index locked.
+LOCK_WAITS_S = (0.5, 1.0, 2.0, 4.0, 8.0)
 
 RESULT_FILES = (
     workdir_lib.CONFIG_FILE,
@@ -169,7 +173,14 @@ def commit(paths, message) -> bool:
     relative = [os.path.relpath(os.path.abspath(p), top) for p in paths]
 
     def git(*args):
-        return subprocess.run(["git", "-C", top, *args], capture_output=True, text=True)
+        # Another writer of the same work tree (a second study driver, a person committing)
+        # holds git's index lock for well under a second; waiting it out keeps a finished
+        # job from staying uncommitted.
+        for wait_s in LOCK_WAITS_S + (None,):
+            done = subprocess.run(["git", "-C", top, *args], capture_output=True, text=True)
+            if wait_s is None or not (done.returncode and "index.lock" in done.stderr):
+                return done
+            time.sleep(wait_s)
 
     added = git("add", "--", *relative)
     if added.returncode:

@@ -102,3 +102,35 @@ def test_publish_and_restore_refuse_what_is_not_a_finished_job(tmp_path):
         run.run_study(
             tmp_path / "s", [CELL], results_dir=tmp_path / "results", commit_results=True, **RUN
         )
+
+
+def _repo_with_file(tmp_path):
+    repo = tmp_path / "repo"
+    repo.mkdir()
+    _git(repo, "init", "-q")
+    _git(repo, "config", "user.email", "study@example.org")
+    _git(repo, "config", "user.name", "study")
+    path = repo / "summary.json"
+    path.write_text("{}")
+    return repo, path
+
+
+def test_commit_waits_out_another_writers_index_lock(tmp_path, monkeypatch):
+    # A second study driver committing at the same moment holds .git/index.lock briefly.
+    import threading
+
+    repo, path = _repo_with_file(tmp_path)
+    lock = repo / ".git" / "index.lock"
+    lock.write_text("")
+    monkeypatch.setattr(results, "LOCK_WAITS_S", (0.2,) * 20)
+    threading.Timer(0.5, lock.unlink).start()
+    assert results.commit([str(path)], "results: one job")
+    assert _git(repo, "log", "--format=%s").stdout.strip() == "results: one job"
+
+
+def test_commit_reports_a_lock_that_is_never_released(tmp_path, monkeypatch):
+    repo, path = _repo_with_file(tmp_path)
+    (repo / ".git" / "index.lock").write_text("")
+    monkeypatch.setattr(results, "LOCK_WAITS_S", (0.01, 0.01))
+    with pytest.raises(results.ResultsError, match="index.lock"):
+        results.commit([str(path)], "results: one job")
