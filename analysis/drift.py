@@ -162,6 +162,15 @@ def read_drift(workdir) -> List[Dict]:
         return list(csv.DictReader(f))
 
 
+def read_drift_or_exit(workdir) -> List[Dict]:
+    """read_drift for the command-line tools that compare runs: exits naming the run when it
+    has no drift table."""
+    rows = read_drift(workdir)
+    if not rows:
+        raise SystemExit(f"{workdir} has no {DRIFT_FILE} (python -m analysis.drift writes it)")
+    return rows
+
+
 def main(argv=None):
     from absl import app, flags
 

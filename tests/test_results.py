@@ -23,13 +23,19 @@ def _git(cwd, *args):
     )
 
 
-@pytest.mark.slow
-def test_published_results_rebuild_a_lost_study_and_its_report(tmp_path):
+def _repo(tmp_path):
+    """An empty git work tree with a committer."""
     repo = tmp_path / "repo"
     repo.mkdir()
     _git(repo, "init", "-q")
     _git(repo, "config", "user.email", "study@example.org")
     _git(repo, "config", "user.name", "study")
+    return repo
+
+
+@pytest.mark.slow
+def test_published_results_rebuild_a_lost_study_and_its_report(tmp_path):
+    repo = _repo(tmp_path)
     results_dir, first = repo / "results", tmp_path / "first"
     out = run.run_study(first, [CELL], results_dir=results_dir, commit_results=True, **RUN)
     assert out["ran"] == [f"{CELL}/seed_0"]
@@ -105,11 +111,7 @@ def test_publish_and_restore_refuse_what_is_not_a_finished_job(tmp_path):
 
 
 def _repo_with_file(tmp_path):
-    repo = tmp_path / "repo"
-    repo.mkdir()
-    _git(repo, "init", "-q")
-    _git(repo, "config", "user.email", "study@example.org")
-    _git(repo, "config", "user.name", "study")
+    repo = _repo(tmp_path)
     path = repo / "summary.json"
     path.write_text("{}")
     return repo, path

@@ -20,9 +20,7 @@ from analysis import drift as drift_lib  # noqa: E402
 
 def read_drift(run, action):
     """{steps_after_convergence: row} of run's drift.csv for one evaluation action."""
-    rows = drift_lib.read_drift(run)
-    if not rows:
-        raise SystemExit(f"{run} has no drift.csv (python -m analysis.drift writes it)")
+    rows = drift_lib.read_drift_or_exit(run)
     return {int(r["steps_after_convergence"]): r for r in rows if r["action"] == action}
 
 

@@ -39,9 +39,7 @@ MIN_PAIRS = 3
 
 def point(run, after, action):
     """The drift row of `run` at `after` steps past convergence for `action`, as floats."""
-    rows = drift_lib.read_drift(run)
-    if not rows:
-        raise SystemExit(f"{run} has no drift.csv (python -m analysis.drift writes it)")
+    rows = drift_lib.read_drift_or_exit(run)
     have = sorted({int(r["steps_after_convergence"]) for r in rows if r["action"] == action})
     for r in rows:
         if r["action"] == action and int(r["steps_after_convergence"]) == after:

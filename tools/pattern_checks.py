@@ -29,9 +29,7 @@ def read_runs(runs):
     drift table or without one of ACTIONS."""
     out = []
     for run in runs:
-        rows = drift_lib.read_drift(run)
-        if not rows:
-            raise SystemExit(f"{run} has no drift.csv (python -m analysis.drift writes it)")
+        rows = drift_lib.read_drift_or_exit(run)
         points = {(r["action"], int(r["steps_after_convergence"])): r for r in rows}
         missing = [a for a in ACTIONS if not any(k[0] == a for k in points)]
         if missing:
