@@ -5,8 +5,9 @@ deterministic and sampled, into its `drift.csv` (analysis.drift). From those row
 reads, per job:
 
 - **settling**: the deterministic readings at each drift point and the change between the
-  last two; a reading has settled when that change is within `SETTLED` (p_line 0.01,
-  v_bell 0.02, movement time 0.02 s, u_triphasic unchanged). A trend over ID or a verdict
+  last two; a reading has settled when that change is within `SETTLED` (p_line 0.03,
+  v_bell 0.02, movement time 0.04 s, u_triphasic unchanged): what one snapshot differs
+  from the next on a plateau. A trend over ID or a verdict
   made on agents whose readings still move would depend on where training stopped.
 - **sampled-action results**: the job's result with its metrics replaced by the sampled
   evaluation at its last drift point (the policy it shipped when the study's stop is that
@@ -24,9 +25,14 @@ from typing import Dict, List, Mapping, Optional, Sequence
 
 from analysis.drift import read_drift
 
-SETTLED = {"p_line": 0.01, "v_bell": 0.02, "movement_time": 0.02, "u_triphasic": 0.0}
+SETTLED = {"p_line": 0.03, "v_bell": 0.02, "movement_time": 0.04, "u_triphasic": 0.0}
 """The largest change between the last two drift points that still counts as settled
-(p_line and v_bell: R^2 units; movement_time: s; u_triphasic: 0/1, so any flip moves)."""
+(p_line and v_bell: R^2 units; movement_time: s; u_triphasic: 0/1, so any flip moves).
+
+The continuous bounds are the 90th percentile of the change between consecutive snapshots
+0.8e6 steps apart on a plateau: protocol jobs trained from their stop (+1.6e6 steps after
+convergence) to +3.2e6 (`docs/decisions.md`, Drift after convergence). Tighter bounds would
+call half of those plateau steps moving (their medians are p_line 0.01, MT 0.02 s)."""
 
 METRICS = ("p_line", "v_bell", "movement_time", "u_triphasic")
 

@@ -52,6 +52,17 @@ def test_a_flip_between_the_last_two_points_is_moving_and_small_changes_are_sett
     assert "moving: u_triphasic" in md and "0 of 1 job(s) settled" in md
 
 
+def test_each_reading_moves_only_beyond_its_own_bound():
+    for metric in ("p_line", "v_bell", "movement_time"):
+        for factor, moving in ((0.5, []), (1.5, [metric])):
+            rows = [
+                dict(steps_after_convergence=0, **_m(0.9, 0.8, 0.4, 1)),
+                dict(steps_after_convergence=800_000, **_m(0.9, 0.8, 0.4, 1)),
+            ]
+            rows[1][metric] -= factor * settling.SETTLED[metric]
+            assert settling.settling(rows)["moving"] == moving, (metric, factor)
+
+
 def test_an_invalid_reading_turning_valid_moves_but_invalid_throughout_settles(tmp_path):
     nan = float("nan")
     rows = [
