@@ -27,6 +27,7 @@ import contextlib
 import dataclasses
 import math
 import warnings
+import zlib
 from typing import Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
@@ -200,13 +201,19 @@ def point_view(samples: Samples) -> View:
 def replicate_view(samples: Samples, rng, size, seeds=None) -> Tuple[View, List[str]]:
     """R = size replicate cell means; `seeds` replaces every cell's seed count (to ask how a
     larger study would look at the same spread).  Also returns the metrics whose spread is
-    unknown (every cell has one seed)."""
+    unknown (every cell has one seed).
+
+    Each cell's draws come from their own stream, keyed by cell and metric under one base
+    seed from `rng`, so adding or removing other cells does not redraw a cell's replicates:
+    a verdict moves only when the cells it reads (or the pooled spread) change."""
     pooled, unknown, means = {}, set(), {}
+    base = int(rng.integers(2**63))
     for key, ms in samples.cells.items():
         means[key] = {}
         for metric, values in ms.items():
             if not len(values):
                 continue
+            rng = np.random.default_rng([base, zlib.crc32(repr((key, metric)).encode())])
             n = int(seeds or len(values))
             mean = values.mean()
             if metric in BINARY:

@@ -127,6 +127,20 @@ def test_binary_readings_use_the_seed_counts():
     assert none.mean() == pytest.approx(0.5 / 4, abs=0.01) and none.min() > 0
 
 
+def test_a_cells_replicates_do_not_depend_on_the_other_cells():
+    one = [_agent("baseline_pos_vel_id2", s, p_line=v) for s, v in enumerate((0.97, 0.95, 0.99))]
+    other = [_agent("hybrid_pos_vel_acc_id5", 0, v_bell=0.9)]
+
+    def draws(agents):
+        view, _ = claims.replicate_view(claims.from_results(agents), np.random.default_rng(0), 500)
+        return view.v("p_line", "baseline", "pos_vel", 2)
+
+    alone = draws(one)
+    assert alone.std() > 0
+    np.testing.assert_array_equal(alone, draws(one + other))
+    np.testing.assert_array_equal(alone, draws(other + one))
+
+
 def test_r_f_from_movement_times_with_their_spread():
     agents = []
     for i, mt in zip((2, 3, 4, 5), (0.40, 0.45, 0.50, 0.56)):
