@@ -213,12 +213,12 @@ def replicate_view(samples: Samples, rng, size, seeds=None) -> Tuple[View, List[
         for metric, values in ms.items():
             if not len(values):
                 continue
-            rng = np.random.default_rng([base, zlib.crc32(repr((key, metric)).encode())])
+            cell_rng = np.random.default_rng([base, zlib.crc32(repr((key, metric)).encode())])
             n = int(seeds or len(values))
             mean = values.mean()
             if metric in BINARY:
                 k = mean * n
-                means[key][metric] = rng.beta(k + 0.5, n - k + 0.5, size)
+                means[key][metric] = cell_rng.beta(k + 0.5, n - k + 0.5, size)
                 continue
             if len(values) >= 2:
                 sd = values.std(ddof=1)
@@ -229,7 +229,7 @@ def replicate_view(samples: Samples, rng, size, seeds=None) -> Tuple[View, List[
                 if sd is None:
                     unknown.add(metric)
                     sd = 0.0
-            means[key][metric] = rng.normal(mean, sd / math.sqrt(n), size)
+            means[key][metric] = cell_rng.normal(mean, sd / math.sqrt(n), size)
     return View(means, samples.r_f, size), sorted(unknown)
 
 
