@@ -196,6 +196,14 @@ def evaluate_trained(job, summary, resumed_from, start, train_start):
     if stop_requested() is not None:  # the driver is stopping: no evaluation to cut short
         raise TrainingStopped(f"{job.name}: stopped before evaluation", stop_requested())
     write_progress(job.workdir, phase="evaluating")
+    if evaluated_step(job.workdir) == summary.get("steps") and os.path.exists(
+        os.path.join(job.workdir, "job.json")
+    ):
+        # Evaluated by an earlier run of this job, which was killed before its drift points
+        # were all evaluated: only those remain.
+        _evaluate_drift(job)
+        _drop_checkpoints_if_asked(job, summary)
+        return load_result(job.workdir)
     kept = keep_previous_evaluation(job.workdir, summary.get("steps"))
     if kept:
         _append_log(job, f"the evaluation of an earlier policy was moved to {kept}")
@@ -231,13 +239,39 @@ def evaluate_trained(job, summary, resumed_from, start, train_start):
     write_json_atomic(
         os.path.join(job.workdir, "job.json"), {k: v for k, v in result.items() if k != "metrics"}
     )
-    if job.drift and summary.get("converged"):
-        _evaluate_drift(job)
+    _evaluate_drift(job)
+    _drop_checkpoints_if_asked(job, summary)
+    return result
+
+
+def _drop_checkpoints_if_asked(job, summary):
     if not job.keep_checkpoints:
         removed = drop_checkpoints(job.workdir, summary)
         if removed:
             _append_log(job, f"evaluated: removed {', '.join(removed)} (keep_checkpoints off)")
-    return result
+
+
+DRIFT_ACTIONS = ("deterministic", "sampled")
+
+
+def drift_pending(workdir, drift_offsets) -> List[int]:
+    """Snapshot steps (env steps) of a converged run, at `drift_offsets` steps after its
+    convergence, that lack a drift.csv row for either action of DRIFT_ACTIONS; [] for a run
+    that has not converged, or has no snapshot at those steps (nothing can be evaluated)."""
+    from agents.policy import snapshot_steps
+    from analysis import drift
+
+    summary = workdir_lib.read_summary(workdir) or {}
+    if not drift_offsets or not summary.get("converged"):
+        return []
+    start = drift.converged_step(workdir)
+    kept = set(snapshot_steps(workdir))
+    done = {(int(r["step"]), r["action"]) for r in drift.read_drift(workdir)}
+    return [
+        start + int(d)
+        for d in drift_offsets
+        if start + int(d) in kept and any((start + int(d), a) not in done for a in DRIFT_ACTIONS)
+    ]
 
 
 def _evaluate_drift(job):
@@ -246,21 +280,21 @@ def _evaluate_drift(job):
     from agents.policy import snapshot_steps
     from analysis import drift
 
+    summary = workdir_lib.read_summary(job.workdir) or {}
+    if not job.drift or not summary.get("converged"):
+        return
     start = drift.converged_step(job.workdir)
     kept = set(snapshot_steps(job.workdir))
-    steps = [start + int(d) for d in job.drift if start + int(d) in kept]
-    if len(steps) < len(job.drift):
+    found = sum(start + int(d) in kept for d in job.drift)
+    if found < len(job.drift):
         _append_log(
             job,
-            f"drift: snapshots kept at {len(steps)} of the {len(job.drift)} steps asked "
+            f"drift: snapshots kept at {found} of the {len(job.drift)} steps asked "
             "(train with --set snapshot_every=N)",
         )
-    done = {(int(r["step"]), r["action"]) for r in drift.read_drift(job.workdir)}
-    todo = [s for s in steps if (s, "sampled") not in done or (s, "deterministic") not in done]
+    todo = drift_pending(job.workdir, job.drift)
     if todo:
-        rows = drift.drift(
-            job.workdir, todo, job.rollouts, ("deterministic", "sampled"), seed=job.seed
-        )
+        rows = drift.drift(job.workdir, todo, job.rollouts, DRIFT_ACTIONS, seed=job.seed)
         drift.write_drift(job.workdir, rows)
 
 

@@ -70,10 +70,11 @@ def _job_identity(workdir):
         raise ResultsError(f"{workdir} holds no readable config.json (not a training run)")
 
 
-def publish(workdir, results_dir) -> List[str]:
-    """Copies a finished job's `RESULT_FILES` into `<results_dir>/<cell>/seed_<s>/` (each file
-    replaced atomically); returns the paths written.  Raises ResultsError when the job is not
-    finished and evaluated (the required files are named)."""
+def publish(workdir, results_dir, names=RESULT_FILES) -> List[str]:
+    """Copies a finished job's `RESULT_FILES` (or those of them in `names`) into
+    `<results_dir>/<cell>/seed_<s>/` (each file replaced atomically); returns the paths
+    written.  Raises ResultsError when the job is not finished and evaluated (the required
+    files are named)."""
     missing = [n for n in REQUIRED_FILES if not os.path.exists(os.path.join(workdir, n))]
     if missing:
         raise ResultsError(
@@ -84,13 +85,33 @@ def publish(workdir, results_dir) -> List[str]:
     if os.path.abspath(target_dir) == os.path.abspath(workdir):
         return []  # the study directory is the results folder
     written = []
-    for name in RESULT_FILES:
+    for name in (n for n in RESULT_FILES if n in names):
         source = os.path.join(workdir, name)
         if os.path.exists(source):
             target = os.path.join(target_dir, name)
             _copy(source, target)
             written.append(target)
     return written
+
+
+def unpublished(workdir, results_dir) -> List[str]:
+    """The `RESULT_FILES` of the finished job in `workdir` that `results_dir` lacks (relative
+    names; all of them for a job never published).  A file present in both counts as
+    published even when they differ: the results folder's copy may have been amended since
+    (a field added to an old summary), and is the one kept."""
+    try:
+        cell, seed = _job_identity(workdir)
+    except ResultsError:
+        return []
+    target_dir = os.path.join(results_dir, job_relpath(cell, seed))
+    if os.path.abspath(target_dir) == os.path.abspath(workdir):
+        return []
+    return [
+        name
+        for name in RESULT_FILES
+        if os.path.exists(os.path.join(workdir, name))
+        and not os.path.exists(os.path.join(target_dir, name))
+    ]
 
 
 def publish_settings(settings_path, results_dir) -> List[str]:

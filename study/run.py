@@ -261,8 +261,14 @@ def run_study(
         for seed in seeds:
             workdir = job_dir(study_dir, cell, seed)
             budget = jobs.extension_budget(workdir, extend_to)
-            if budget is None and is_finished(workdir):
+            # A job killed after its evaluation but before its drift points runs again for
+            # those alone (jobs.run_job).
+            if budget is None and is_finished(workdir) and not jobs.drift_pending(workdir, drift):
                 skipped.append(f"{cell}/seed_{seed}")
+                missing = results_lib.unpublished(workdir, results_dir) if results_dir else []
+                if missing:  # finished, but killed before it was published
+                    job = Job(cell, seed, workdir, preset)
+                    _publish(job, study_dir, results_dir, commit_results, names=missing)
                 continue
             # An extension is one more override: an existing run accepts a larger total_steps
             # and refuses every other change (agents.workdir.resolve).
@@ -402,11 +408,12 @@ def _commit_report(results_dir):
         log(f"could not commit the report of {results_dir}: {e}")
 
 
-def _publish(job, study_dir, results_dir, commit):
-    """Copies a finished job (and the study's settings) to results_dir, and commits them if
-    asked.  A failure here is logged, never fatal: the job itself is safe in study_dir."""
+def _publish(job, study_dir, results_dir, commit, names=results_lib.RESULT_FILES):
+    """Copies a finished job (its result files in `names`, and the study's settings) to
+    results_dir, and commits them if asked.  A failure here is logged, never fatal: the job
+    itself is safe in study_dir."""
     try:
-        paths = results_lib.publish(job.workdir, results_dir)
+        paths = results_lib.publish(job.workdir, results_dir, names)
         settings = os.path.join(study_dir, layout.SETTINGS_FILE)
         if paths and not os.path.exists(os.path.join(results_dir, layout.SETTINGS_FILE)):
             paths += results_lib.publish_settings(settings, results_dir)

@@ -136,3 +136,47 @@ def test_commit_reports_a_lock_that_is_never_released(tmp_path, monkeypatch):
     monkeypatch.setattr(results, "LOCK_WAITS_S", (0.01, 0.01))
     with pytest.raises(results.ResultsError, match="index.lock"):
         results.commit([str(path)], "results: one job")
+
+
+@pytest.mark.slow
+def test_a_job_killed_before_its_drift_points_or_its_publication_completes_on_rerun(tmp_path):
+    from agents.files import write_json_atomic
+    from analysis import drift
+
+    study, results_dir = tmp_path / "study", tmp_path / "results"
+    setting = dict(RUN, overrides=RUN["overrides"] + ["snapshot_every=500"], drift=(0, 500))
+    run.run_study(study, [CELL], results_dir=results_dir, **setting)
+    workdir = jobs.job_dir(study, CELL, 0)
+    assert results.unpublished(workdir, results_dir) == []
+    # DEP alone does not converge; as if it had at step 500 and the job was killed after its
+    # evaluation, before its drift points and its publication.
+    summary_path = os.path.join(workdir, "summary.json")
+    summary = json.load(open(summary_path))
+    write_json_atomic(summary_path, dict(summary, converged=True, converged_step=500))
+    assert jobs.is_finished(workdir) and jobs.drift_pending(workdir, (0, 500)) == [500, 1000]
+    metrics = os.path.join(workdir, "evaluation", "metrics.json")
+    evaluated = os.stat(metrics).st_mtime_ns
+
+    out = run.run_study(study, [CELL], results_dir=results_dir, **setting)
+    assert out["ran"] == [f"{CELL}/seed_0"]
+    assert os.stat(metrics).st_mtime_ns == evaluated  # its evaluation is not repeated
+    assert {(r["step"], r["action"]) for r in drift.read_drift(workdir)} == {
+        (s, a) for s in ("500", "1000") for a in jobs.DRIFT_ACTIONS
+    }
+    assert jobs.drift_pending(workdir, (0, 500)) == []
+    published = results_dir / CELL / "seed_0"
+    assert (published / "drift.csv").read_bytes() == open(
+        os.path.join(workdir, "drift.csv"), "rb"
+    ).read()
+    assert json.load(open(published / "summary.json"))["converged_step"] == 500
+
+    # Killed between its drift points and its publication: the rerun publishes what the
+    # results folder lacks, and keeps what it holds (here an amended summary).
+    (published / "drift.csv").unlink()
+    amended = dict(json.load(open(published / "summary.json")), note="amended")
+    write_json_atomic(str(published / "summary.json"), amended)
+    assert results.unpublished(workdir, results_dir) == ["drift.csv"]
+    out = run.run_study(study, [CELL], results_dir=results_dir, **setting)
+    assert out["ran"] == [] and out["skipped"] == [f"{CELL}/seed_0"]
+    assert results.unpublished(workdir, results_dir) == []
+    assert json.load(open(published / "summary.json")) == amended
