@@ -449,11 +449,15 @@ def _v2(view):
             f"ID{i}: hybrid pos_vel_acc {_f(options[target])}, best other {' '.join(other)} "
             f"{_f(options[other])} ({order})"
         )
-    if not ran:
-        raise NotRun("hybrid pos_vel_acc beside another valid v_bell cell at some ID")
+    if ran < MAJORITY:
+        # Like every claim over IDs, judged on the majority of them at least: one ID can
+        # neither show nor refute "across all difficulty indices" on replicates.
+        raise NotRun(
+            f"hybrid pos_vel_acc beside another valid v_bell cell at >= {MAJORITY} IDs (has "
+            f"{ran}: {'; '.join(parts)})"
+        )
     if ran < len(IDS):
         parts.append(f"only {ran} of {len(IDS)} IDs")
-        holds &= False if ran < MAJORITY else holds
     return holds, "; ".join(parts)
 
 

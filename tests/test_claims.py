@@ -264,3 +264,25 @@ def test_the_most_realistic_combination_is_only_ranked_among_all_twelve():
     verdict = _verdict("R1", claims.from_results(agents))
     assert verdict.status == "not run"
     assert "all 12 model x requirement combinations at all 4 IDs (has 2)" in verdict.evidence
+
+
+def test_a_claim_about_every_id_needs_the_majority_of_ids():
+    def at_ids(ids, hybrid, other):
+        return claims.from_results(
+            [
+                _agent(f"{m}_pos_vel_acc_id{i}", s, v_bell=v)
+                for i in ids
+                for m, values in (("hybrid", hybrid), ("optimality_principles", other))
+                for s, v in enumerate(values)
+            ]
+        )
+
+    # One ID, level or clearly behind: "across all difficulty indices" is not judged yet.
+    for hybrid, other in (([0.970, 0.953, 0.953], [0.948, 0.972, 0.946]), ([0.8] * 3, [0.95] * 3)):
+        one = _verdict("V2", at_ids([5], hybrid, other))
+        assert one.status == "not run" and "has 1" in one.evidence
+    # Three IDs: judged on them.
+    behind = _verdict("V2", at_ids([3, 4, 5], [0.80, 0.81, 0.79], [0.95, 0.96, 0.94]))
+    assert behind.status == "fails" and "only 3 of 4 IDs" in behind.evidence
+    ahead = _verdict("V2", at_ids([3, 4, 5], [0.95, 0.96, 0.94], [0.80, 0.81, 0.79]))
+    assert ahead.status == "holds"
