@@ -99,7 +99,9 @@ def test_a_converged_study_job_evaluates_its_drift_points(snapshot_run):
     write_json_atomic(os.path.join(snapshot_run, "summary.json"), converged)
     try:
         job = jobs.Job(ENV, 0, snapshot_run, "tiny", rollouts=2, video=False, drift=(0, 500, 900))
-        os.remove(os.path.join(snapshot_run, drift.DRIFT_FILE))
+        # Rows left by the module's other tests, when they ran first in this process.
+        if os.path.exists(os.path.join(snapshot_run, drift.DRIFT_FILE)):
+            os.remove(os.path.join(snapshot_run, drift.DRIFT_FILE))
         jobs._evaluate_drift(job)
         rows = drift.read_drift(snapshot_run)
         assert {(r["step"], r["action"]) for r in rows} == {
