@@ -254,45 +254,50 @@ def _drop_checkpoints_if_asked(job, summary):
 DRIFT_ACTIONS = ("deterministic", "sampled")
 
 
-def drift_pending(workdir, drift_offsets) -> List[int]:
-    """Snapshot steps (env steps) of a converged run, at `drift_offsets` steps after its
-    convergence, that lack a drift.csv row for either action of DRIFT_ACTIONS; [] for a run
-    that has not converged, or has no snapshot at those steps (nothing can be evaluated)."""
+def _drift_steps(workdir, drift_offsets) -> Tuple[List[int], List[int]]:
+    """(asked, kept): the env steps at `drift_offsets` steps after a converged run's
+    convergence, and those of them it kept a snapshot at; ([], []) for a run that has not
+    converged."""
     from agents.policy import snapshot_steps
     from analysis import drift
 
     summary = workdir_lib.read_summary(workdir) or {}
     if not drift_offsets or not summary.get("converged"):
-        return []
+        return [], []
     start = drift.converged_step(workdir)
-    kept = set(snapshot_steps(workdir))
+    asked = [start + int(d) for d in drift_offsets]
+    snapshots = set(snapshot_steps(workdir))
+    return asked, [s for s in asked if s in snapshots]
+
+
+def _not_evaluated(workdir, steps) -> List[int]:
+    """The `steps` lacking a drift.csv row for either action of DRIFT_ACTIONS."""
+    from analysis import drift
+
     done = {(int(r["step"]), r["action"]) for r in drift.read_drift(workdir)}
-    return [
-        start + int(d)
-        for d in drift_offsets
-        if start + int(d) in kept and any((start + int(d), a) not in done for a in DRIFT_ACTIONS)
-    ]
+    return [s for s in steps if any((s, a) not in done for a in DRIFT_ACTIONS)]
+
+
+def drift_pending(workdir, drift_offsets) -> List[int]:
+    """Snapshot steps (env steps) of a converged run, at `drift_offsets` steps after its
+    convergence, that lack a drift.csv row for either action of DRIFT_ACTIONS; [] for a run
+    that has not converged, or has no snapshot at those steps (nothing can be evaluated)."""
+    return _not_evaluated(workdir, _drift_steps(workdir, drift_offsets)[1])
 
 
 def _evaluate_drift(job):
     """drift.csv rows for the job's snapshots at `job.drift` steps after convergence (those
     it keeps; a run without snapshots gets none, with a note in job.log)."""
-    from agents.policy import snapshot_steps
     from analysis import drift
 
-    summary = workdir_lib.read_summary(job.workdir) or {}
-    if not job.drift or not summary.get("converged"):
-        return
-    start = drift.converged_step(job.workdir)
-    kept = set(snapshot_steps(job.workdir))
-    found = sum(start + int(d) in kept for d in job.drift)
-    if found < len(job.drift):
+    asked, kept = _drift_steps(job.workdir, job.drift)
+    if len(kept) < len(asked):
         _append_log(
             job,
-            f"drift: snapshots kept at {found} of the {len(job.drift)} steps asked "
+            f"drift: snapshots kept at {len(kept)} of the {len(asked)} steps asked "
             "(train with --set snapshot_every=N)",
         )
-    todo = drift_pending(job.workdir, job.drift)
+    todo = _not_evaluated(job.workdir, kept)
     if todo:
         rows = drift.drift(job.workdir, todo, job.rollouts, DRIFT_ACTIONS, seed=job.seed)
         drift.write_drift(job.workdir, rows)

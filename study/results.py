@@ -70,6 +70,17 @@ def _job_identity(workdir):
         raise ResultsError(f"{workdir} holds no readable config.json (not a training run)")
 
 
+def _target_dir(workdir, results_dir) -> Optional[str]:
+    """The folder of `results_dir` that publishes the job in `workdir`, or None when that
+    is `workdir` itself (the study directory is the results folder).  Raises ResultsError
+    when `workdir` is not a training run."""
+    cell, seed = _job_identity(workdir)
+    target_dir = os.path.join(results_dir, job_relpath(cell, seed))
+    if os.path.abspath(target_dir) == os.path.abspath(workdir):
+        return None
+    return target_dir
+
+
 def publish(workdir, results_dir, names=RESULT_FILES) -> List[str]:
     """Copies a finished job's `RESULT_FILES` (or those of them in `names`) into
     `<results_dir>/<cell>/seed_<s>/` (each file replaced atomically); returns the paths
@@ -80,10 +91,9 @@ def publish(workdir, results_dir, names=RESULT_FILES) -> List[str]:
         raise ResultsError(
             f"{workdir} is not a finished, evaluated job: it lacks {', '.join(missing)}"
         )
-    cell, seed = _job_identity(workdir)
-    target_dir = os.path.join(results_dir, job_relpath(cell, seed))
-    if os.path.abspath(target_dir) == os.path.abspath(workdir):
-        return []  # the study directory is the results folder
+    target_dir = _target_dir(workdir, results_dir)
+    if target_dir is None:
+        return []
     written = []
     for name in (n for n in RESULT_FILES if n in names):
         source = os.path.join(workdir, name)
@@ -100,11 +110,10 @@ def unpublished(workdir, results_dir) -> List[str]:
     published even when they differ: the results folder's copy may have been amended since
     (a field added to an old summary), and is the one kept."""
     try:
-        cell, seed = _job_identity(workdir)
+        target_dir = _target_dir(workdir, results_dir)
     except ResultsError:
         return []
-    target_dir = os.path.join(results_dir, job_relpath(cell, seed))
-    if os.path.abspath(target_dir) == os.path.abspath(workdir):
+    if target_dir is None:
         return []
     return [
         name
