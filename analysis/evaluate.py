@@ -27,7 +27,10 @@ Pipeline of `evaluate_workdir` (choices, see docs/design.md, "Analysis"):
      of triphasic pairs (the table's asterisk when >= 2) and u_triphasic_sequence = each
      pair's phase sequence ('F-E-F', 'oscillating (9)', 'none').
   4. Movement time: mean and std (ddof=0) of the success times of all successful rollouts
-     (not only the kept ones); NaN with a warning and a note when none succeeded.
+     (not only the kept ones); NaN with a warning and a note when none succeeded.  Beside it,
+     reach_time (mean and std, s, over the same rollouts): when the hand last enters the
+     cell's tolerance disc (`metrics.reach_time`), so that movement_time - reach_time is the
+     time spent stopping inside it (the velocity and acceleration requirements).
 Outputs, in `<workdir>/evaluation/`: metrics.json (NaN written as null: read it back with
 `load_metrics`, which restores NaN), rollouts.npz, hand_paths.png, velocity_profiles.png,
 muscle_patterns.png, table.md and table.csv (this cell in the paper's layout), rollout.gif
@@ -80,6 +83,8 @@ NUMERIC_KEYS = (
     "hand_acceleration_peak_max",
     "movement_time",
     "movement_time_std",
+    "reach_time",
+    "reach_time_std",
     "success_rate",
 )
 """Top-level metrics.json keys that are numbers; `load_metrics` turns their nulls into NaN."""
@@ -234,7 +239,8 @@ def evaluate_rollouts(
     """Preprocessing and metrics of collected rollouts (no files; warnings are emitted).
 
     target_radius: the cell's position tolerance (m); p_line's straight movement ends where the
-    mean path enters (or comes nearest to) that disc (`metrics.straight_line_r2`).
+    mean path enters (or comes nearest to) that disc (`metrics.straight_line_r2`); reach_time
+    is when each successful rollout last enters it (NaN when 0).
 
     Returns:
       (results, arrays): results is the metrics dict (NaN for undefined values, see the module
@@ -335,6 +341,15 @@ def evaluate_rollouts(
         mt, mt_std = float("nan"), float("nan")
     else:
         mt, mt_std = float(times.mean()), float(times.std())
+    reach = np.array(
+        [
+            metrics.reach_time(p, g, target_radius, rollouts.dt)
+            for p, g, ok in zip(rollouts.hand_position, rollouts.target, success)
+            if ok and target_radius
+        ]
+    )
+    reach_mean = float(reach.mean()) if reach.size else float("nan")
+    reach_std = float(reach.std()) if reach.size else float("nan")
 
     results = dict(
         p_line=p_line,
@@ -372,6 +387,8 @@ def evaluate_rollouts(
         **peaks,
         movement_time=mt,
         movement_time_std=mt_std,
+        reach_time=reach_mean,
+        reach_time_std=reach_std,
         success_rate=float(success.mean()),
         num_rollouts=n,
         num_kept=kept,

@@ -7,7 +7,8 @@
 - ``u_triphasic``: ``phase_changes`` / ``is_triphasic`` / ``pair_patterns`` /
   ``triphasic_pairs`` / ``triphasic_score`` -- agonist, antagonist, agonist bursts in an
   agonist-antagonist pair (burst reading by default, the exact-slope reading as an option).
-- ``R_F``: ``fitts_correlation`` (Pearson r of movement time against ID) and ``fitts_fit``.
+- ``R_F``: ``fitts_correlation`` (Pearson r of movement time against ID) and ``fitts_fit``;
+  ``reach_time`` splits a rollout's movement time into reaching the target and stopping in it.
 
 All functions are pure.  Degenerate data (too short, constant, non-finite, a single point)
 never raises: it warns with ``MetricWarning`` and returns NaN (or False / an empty pattern).
@@ -44,6 +45,7 @@ __all__ = [
     "triphasic_score",
     "fitts_correlation",
     "fitts_fit",
+    "reach_time",
 ]
 
 MUSCLES = ("SF", "SE", "EF", "EE", "BF", "BE")
@@ -861,3 +863,35 @@ def fitts_fit(index_of_difficulty, movement_time, min_points: int = 2) -> Tuple[
     x, y = data
     b, a = np.polyfit(x, y, 1)
     return float(a), float(b)
+
+
+def reach_time(hand_position, target, tolerance: float, dt: float) -> float:
+    """The time (s) from the rollout's start after which the hand stays within `tolerance`
+    of `target` to the rollout's end: when the hand last enters the target disc.
+
+    A task that also asks the hand to stop (pos_vel, pos_vel_acc) ends its movement time when
+    speed and acceleration fall under their tolerances too; the movement time minus this is
+    the time spent stopping inside the disc, which Fitts's law says nothing about.
+
+    Args:
+      hand_position: (T, k) hand position per control step, m (k = 2 or 3).
+      target: (k,) target position, m.
+      tolerance: the disc's radius p_tol, m.
+      dt: control step, s.
+
+    Returns:
+      k * dt for the first step k from which every later sample is inside; NaN (with a
+      warning) when the last sample is outside (the rollout never ended in the target).
+    """
+    p = np.asarray(hand_position, dtype=float)
+    g = np.asarray(target, dtype=float)
+    if p.ndim != 2 or g.shape != (p.shape[1],):
+        raise ValueError(
+            f"hand_position must have shape (T, k) and target (k,), got {p.shape} and {g.shape}"
+        )
+    inside = np.linalg.norm(p - g, axis=1) <= tolerance
+    if p.shape[0] == 0 or not inside[-1]:
+        _warn("reach_time: the rollout does not end inside the target disc; NaN")
+        return float("nan")
+    outside = np.flatnonzero(~inside)
+    return float((outside[-1] + 1 if outside.size else 0) * dt)

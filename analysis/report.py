@@ -19,9 +19,9 @@ from analysis import settling, figures, study_figures, table
 from analysis.evaluate import NUMERIC_KEYS
 
 # The numeric metrics of one agent (analysis.evaluate), averaged over seeds. An agent's own
-# movement_time_std is left out: "<metric>_std" here names the spread over seeds, and the seed
-# spread of movement_time would otherwise overwrite it.
-AGG_METRICS = tuple(k for k in NUMERIC_KEYS if k != "movement_time_std")
+# movement_time_std and reach_time_std are left out: "<metric>_std" here names the spread over
+# seeds, and the seed spread of movement_time / reach_time would otherwise overwrite them.
+AGG_METRICS = tuple(k for k in NUMERIC_KEYS if k not in ("movement_time_std", "reach_time_std"))
 
 LEARNED_SUCCESS = 0.5
 """A job whose evaluation success rate is below this is reported as not having learned."""
@@ -485,6 +485,71 @@ def sampled_section(study_dir, results: Sequence[Mapping]) -> List[str]:
     ]
 
 
+def reach_time_section(results: Sequence[Mapping]) -> List[str]:
+    """Markdown lines: Fitts's law read on the time the hand takes to reach the target
+    (each agent's `reach_time`, when its hand last enters the tolerance disc) beside its
+    movement time, per model and requirement, and the claims whose verdict changes when
+    movement time is read so; [] when no job has a reach time.
+
+    A pos_vel or pos_vel_acc movement ends when the hand has also stopped inside the disc
+    (|v| and |a| under their tolerances), and how long stopping takes depends on how fast the
+    hand enters a wide disc: the two times can follow ID differently."""
+    reached = [r for r in results if math.isfinite(as_float(r["metrics"].get("reach_time")))]
+    if not reached:
+        return []
+    as_reach = [
+        dict(r, metrics=dict(r["metrics"], movement_time=r["metrics"]["reach_time"]))
+        for r in reached
+    ]
+    by_mt, by_reach = aggregate(reached), aggregate(as_reach)
+    rf_mt, rf_reach = table.r_f_values(by_mt), table.r_f_values(by_reach)
+
+    def per_id(cells, model, requirement):
+        values = {
+            c["index_of_difficulty"]: c["movement_time"]
+            for c in cells
+            if c["model"] == model and c["requirement"] == requirement
+        }
+        return " / ".join(fmt_num(values[i]) if i in values else "." for i in table.IDS)
+
+    rows = []
+    for model in table.MODELS:
+        for requirement in table.REQUIREMENTS:
+            if not any(c["model"] == model and c["requirement"] == requirement for c in by_mt):
+                continue
+            rows.append(
+                [
+                    model,
+                    requirement,
+                    per_id(by_mt, model, requirement),
+                    per_id(by_reach, model, requirement),
+                    fmt_num(rf_mt.get((model, requirement)), 3),
+                    fmt_num(rf_reach.get((model, requirement)), 3),
+                ]
+            )
+    changed = _changed_verdicts(results, as_reach, "on movement time", "on reach time")
+    return [
+        "## Fitts's law on the time to reach the target",
+        "",
+        f"Movement time (MT) ends when the task's whole requirement holds; reach time when the "
+        "hand last enters the target's tolerance disc, so MT minus reach time is spent "
+        "stopping inside it (pos_vel: |v| <= "
+        f"{arm_suite.VELOCITY_TOLERANCE:g} m/s; pos_vel_acc: also |a| <= "
+        f"{arm_suite.ACCELERATION_TOLERANCE:g} m/s^2), which Fitts's law says nothing "
+        f"about. Mean over each cell's seeds at ID {', '.join(str(i) for i in table.IDS)} "
+        f"('.' = not run), {len(reached)} agent(s); R_F as in Table I.",
+        "",
+        _md_table(
+            ("model", "requirement", "MT (s)", "reach time (s)", "R_F on MT", "R_F on reach"),
+            rows,
+        ),
+        "",
+        "Claims judged on the same agents whose verdict changes when reach time stands for "
+        "movement time: " + ("; ".join(changed) if changed else "none") + ".",
+        "",
+    ]
+
+
 def earlier_stop_section(study_dir, results: Sequence[Mapping]) -> List[str]:
     """Markdown lines: the claims judged on each job read at its second-to-last drift point
     (deterministic), beside the verdicts at the stop; [] when no job has two drift points.
@@ -641,6 +706,7 @@ def write_report(
         ]
     md += claims_section(counted)
     md += sampled_section(study_dir, counted)
+    md += reach_time_section(counted)
     md += settling.settling_section(study_dir, results)
     md += earlier_stop_section(study_dir, counted)
     composites = study_figures.draw_all(study_dir, counted, log=log)

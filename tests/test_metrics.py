@@ -427,6 +427,23 @@ def test_fitts_degenerate():
         M.fitts_correlation([2, 3, 4], [0.5, 0.6])
 
 
+def test_reach_time_is_the_last_entry_into_the_target_disc():
+    # Distances to the target 0.5, 0.3, 0.05, 0.2, 0.04, 0.03 m along x: inside a 0.1 m disc
+    # at samples 2, 4 and 5, so the hand stays inside from sample 4 on.
+    x = np.array([0.5, 0.3, 0.05, 0.2, 0.04, 0.03])
+    path = np.stack([x, np.zeros_like(x)], axis=1)
+    assert M.reach_time(path, np.zeros(2), 0.1, 0.01) == pytest.approx(0.04)
+    assert M.reach_time(path, np.zeros(2), 0.25, 0.01) == pytest.approx(0.02)  # in from 0.2 m
+    assert M.reach_time(path, np.zeros(2), 1.0, 0.01) == 0.0  # inside from the start
+    # The disc is a circle around the target (norm over both coordinates), not a box.
+    diagonal = np.array([[0.08, 0.08], [0.05, 0.05]])
+    assert M.reach_time(diagonal, np.zeros(2), 0.1, 0.5) == pytest.approx(0.5)
+    with pytest.warns(M.MetricWarning, match="does not end inside"):
+        assert math.isnan(M.reach_time(path, np.zeros(2), 0.02, 0.01))
+    with pytest.raises(ValueError, match=r"\(T, k\)"):
+        M.reach_time(x, np.zeros(2), 0.1, 0.01)
+
+
 def test_v_bell_validity_margin():
     t = np.arange(100) * 0.01  # the peak at t = 0.3 is sample 30
     dip = 0.366  # m/s, the deepest dip after the peak; threshold 0.1 * 3.78 = 0.378 m/s

@@ -6,6 +6,7 @@ import os
 import subprocess
 import sys
 import types
+import warnings
 
 import numpy as np
 import pytest
@@ -174,6 +175,23 @@ def test_movement_time_is_length_times_control_step_for_successes(tmp_path):
     _assert_same(r, loaded, exact=False)
     np.testing.assert_array_equal(loaded.seeds, r.seeds)
     assert loaded.env_name == "hybrid_pos_id2" and loaded.dt == 0.01
+
+
+def test_reach_time_is_the_movement_time_of_a_position_only_task():
+    # A pos task ends at the hand's first entry into the disc, so nothing is spent stopping
+    # in it: reach time and movement time agree rollout by rollout.
+    r = rollouts_lib.collect_rollouts(
+        "hybrid_pos_id2", ConstantPolicy(REACHING_COMMAND), num_rollouts=6, time_limit=1.0
+    )
+    assert r.success.sum() >= 3
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        results, _ = evaluate.evaluate_rollouts(r, target_radius=arm_suite.tolerance_for_index(2))
+        unknown, _ = evaluate.evaluate_rollouts(r)
+    assert results["reach_time"] == pytest.approx(results["movement_time"])
+    assert results["reach_time_std"] == pytest.approx(results["movement_time_std"])
+    assert results["movement_time_std"] > 0  # the rollouts differ, so the match is not trivial
+    assert math.isnan(unknown["reach_time"])  # without the cell's tolerance there is no disc
 
 
 def test_bad_arguments():

@@ -16,6 +16,7 @@ import sys
 import threading
 import time
 
+import numpy as np
 import pytest
 
 import arm_suite
@@ -121,6 +122,47 @@ def test_report_judges_the_claims_on_learned_agents_only(tmp_path):
     assert "min p_line 0.95 over 1 cells" in judged and "one seed per cell" in judged
     assert "**R4 holds**" in judged  # a counting claim: the one pos agent's v_bell is invalid
     assert "On the paper's Table I: **fails**" in judged  # R1, P1 and P3 contradict its text
+
+
+def test_report_reads_fitts_law_on_the_time_to_reach_the_target():
+    # A pos_vel_acc group whose movement time falls over ID while the hand reaches the disc
+    # later at every ID (stopping inside a wide disc takes longer): R_F flips sign.
+    mt, reach = (0.46, 0.47, 0.40, 0.41), (0.30, 0.33, 0.34, 0.36)
+    results = [
+        _result(
+            f"baseline_pos_vel_acc_id{i}",
+            seed,
+            p_line=0.95,
+            v_bell=0.85,
+            u_triphasic=1,
+            movement_time=m + 0.01 * seed,
+            reach_time=r + 0.01 * seed,
+            success_rate=1.0,
+        )
+        for i, m, r in zip((2, 3, 4, 5), mt, reach)
+        for seed in range(3)
+    ]
+    lines = "\n".join(report_lib.reach_time_section(results)).split("\n")
+    (row,) = [x for x in lines if x.startswith("| baseline")]
+    cells = [c.strip() for c in row.split("|")[1:-1]]
+    assert cells[:4] == [
+        "baseline",
+        "pos_vel_acc",
+        "0.47 / 0.48 / 0.41 / 0.42",
+        "0.31 / 0.34 / 0.35 / 0.37",
+    ]
+    assert float(cells[4]) == pytest.approx(np.corrcoef((2, 3, 4, 5), mt)[0, 1], abs=1e-3)
+    assert float(cells[5]) == pytest.approx(np.corrcoef((2, 3, 4, 5), reach)[0, 1], abs=1e-3)
+    assert float(cells[4]) < 0 < float(cells[5])
+    # F4 (R_F > 0.9 in every group) fails on movement time and holds on reach time.
+    (claims,) = [x for x in lines if x.startswith("Claims judged")]
+    assert "F4 (fails on movement time, holds on reach time)" in claims
+    # Agents evaluated before reach_time existed are left out; none at all: no section.
+    old = [
+        dict(r, metrics={k: v for k, v in r["metrics"].items() if k != "reach_time"})
+        for r in results
+    ]
+    assert report_lib.reach_time_section(old) == []
 
 
 def test_report_reads_table_one_with_sampled_actions_and_the_settling_of_each_job(tmp_path):
