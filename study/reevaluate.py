@@ -28,15 +28,19 @@ from analysis.evaluate import evaluate_workdir, load_metrics
 from study import results as results_lib
 
 CHECKED = {
-    "p_line": 1e-6,
-    "v_bell": 1e-6,
+    "p_line": 1e-3,
+    "v_bell": 1e-3,
     "u_triphasic": 0.0,
     "u_triphasic_pairs": 0.0,
-    "movement_time": 1e-9,
+    "movement_time": 1e-3,
     "success_rate": 0.0,
 }
-"""The readings a replay must reproduce (largest absolute difference) before its metrics
-replace a job's: the four metrics' inputs to Table I and the success rate."""
+"""The readings a replay must reproduce (largest absolute difference; movement time in s)
+before its metrics replace a job's: the four metrics' inputs to Table I and the success
+rate. The continuous bounds sit below the precision the report shows them at and far below
+any seed spread: a replay in another process can differ by float rounding (~1e-8 in p_line),
+which on a noisy model can move a few rollouts' success by one control step (measured: one
+shipped job of 40, mean movement time +0.2 ms, p_line -1e-5)."""
 
 EVALUATION_FILES = (
     os.path.join("evaluation", "metrics.json"),
@@ -48,16 +52,27 @@ def _number(value) -> float:
     return float("nan") if value is None else float(value)
 
 
-def differences(old: Dict, new: Dict) -> Dict[str, tuple]:
-    """{reading: (old, new)} for the `CHECKED` readings that differ by more than their bound
-    (NaN equals NaN: an invalid v_bell stays invalid)."""
+def changes(old: Dict, new: Dict) -> Dict[str, float]:
+    """{reading: |new - old|} for the `CHECKED` readings (0 where both are NaN: an invalid
+    v_bell stays invalid; inf where only one is)."""
     out = {}
-    for key, bound in CHECKED.items():
+    for key in CHECKED:
         a, b = _number(old.get(key)), _number(new.get(key))
-        same = (a != a and b != b) or abs(a - b) <= bound
-        if not same:
-            out[key] = (a, b)
+        if a != a or b != b:
+            out[key] = 0.0 if (a != a and b != b) else float("inf")
+        else:
+            out[key] = abs(a - b)
     return out
+
+
+def differences(old: Dict, new: Dict) -> Dict[str, tuple]:
+    """{reading: (old, new)} for the `CHECKED` readings that differ by more than their
+    bound."""
+    return {
+        key: (_number(old.get(key)), _number(new.get(key)))
+        for key, change in changes(old, new).items()
+        if change > CHECKED[key]
+    }
 
 
 def replay(job_dir, scratch) -> str:
@@ -93,7 +108,8 @@ def reevaluate(
     study_dir, patterns: Optional[Sequence[str]] = None, write=False, log=print
 ) -> List[Dict]:
     """Replays every finished job of `study_dir` (those of the cells matching `patterns`,
-    fnmatch); returns one dict per job: job (relative), differences, written."""
+    fnmatch); returns one dict per job: job (relative), differences (beyond `CHECKED`),
+    changes (every checked reading's), written."""
     done = []
     for job in results_lib.published_jobs(study_dir):
         cell = job.split(os.sep)[0]
@@ -102,7 +118,8 @@ def reevaluate(
         job_dir = os.path.join(study_dir, job)
         with tempfile.TemporaryDirectory(prefix="reevaluate-") as scratch:
             workdir = replay(job_dir, scratch)
-            diff = differences(load_metrics(job_dir), load_metrics(workdir))
+            before, after = load_metrics(job_dir), load_metrics(workdir)
+            diff, change = differences(before, after), changes(before, after)
             written = bool(write and not diff)
             if written:
                 for name in EVALUATION_FILES:
@@ -114,8 +131,12 @@ def reevaluate(
             text = ", ".join(f"{k} {a:.6g} -> {b:.6g}" for k, (a, b) in diff.items())
             log(f"{job}: differs ({text}); kept")
         else:
-            log(f"{job}: reproduced" + ("; metrics rewritten" if written else ""))
-        done.append(dict(job=job, differences=diff, written=written))
+            largest = ", ".join(f"{k} {v:.1g}" for k, v in change.items() if v)
+            log(
+                f"{job}: reproduced ({'changes: ' + largest if largest else 'exactly'})"
+                + ("; metrics rewritten" if written else "")
+            )
+        done.append(dict(job=job, differences=diff, changes=change, written=written))
     return done
 
 

@@ -34,7 +34,10 @@ def test_a_reproduced_job_gains_the_new_readings_and_keeps_the_old(shipped):
     old = {k: v for k, v in before.items() if k not in ("reach_time", "reach_time_std")}
     path.write_text(json.dumps(old))
     done = reevaluate.reevaluate(str(shipped), write=True, log=lambda _: None)
-    assert done == [dict(job=f"{CELL}/seed_0", differences={}, written=True)]
+    assert [(d["job"], d["differences"], d["written"]) for d in done] == [
+        (f"{CELL}/seed_0", {}, True)
+    ]
+    assert all(v <= reevaluate.CHECKED[k] for k, v in done[0]["changes"].items())
     after = json.loads(path.read_text())
     # The untrained agent never reaches the target: its reach time is null, as before.
     assert "reach_time" in after and after["reach_time"] == before["reach_time"]
@@ -70,10 +73,12 @@ def test_a_job_whose_readings_differ_keeps_its_files(shipped):
 
 def test_differences_bound_each_reading_and_count_nan_as_equal():
     old = dict(p_line=0.9, v_bell=float("nan"), u_triphasic=1, movement_time=0.3)
-    assert reevaluate.differences(old, dict(old, p_line=0.9 + 1e-8)) == {}
+    assert reevaluate.differences(old, dict(old, p_line=0.9 + 1e-4)) == {}
+    assert reevaluate.changes(old, dict(old, p_line=0.9 + 1e-4))["p_line"] == pytest.approx(1e-4)
+    assert reevaluate.changes(old, dict(old, p_line=float("nan")))["p_line"] == float("inf")
     assert reevaluate.differences(old, dict(old, v_bell=0.5)) == {"v_bell": (old["v_bell"], 0.5)}
     assert reevaluate.differences(old, dict(old, u_triphasic=0)) == {"u_triphasic": (1.0, 0.0)}
-    assert set(reevaluate.differences(old, dict(old, movement_time=0.31))) == {"movement_time"}
+    assert set(reevaluate.differences(old, dict(old, movement_time=0.302))) == {"movement_time"}
 
 
 def test_the_command_names_a_missing_folder(tmp_path, capsys):
