@@ -133,13 +133,13 @@ def publish_settings(settings_path, results_dir) -> List[str]:
     return [target]
 
 
-def published_jobs(results_dir) -> List[str]:
-    """The job folders (`<cell>/seed_<s>`, relative) under `results_dir` holding every
-    required file, sorted."""
+def published_jobs(results_dir, cell=None) -> List[str]:
+    """The job folders (`<cell>/seed_<s>`, relative) under `results_dir` (of `cell` only, if
+    given) holding every required file, sorted."""
     found = []
     if not os.path.isdir(results_dir):
         return found
-    for cell in sorted(os.listdir(results_dir)):
+    for cell in [cell] if cell else sorted(os.listdir(results_dir)):
         root = os.path.join(results_dir, cell)
         if not os.path.isdir(root):
             continue
@@ -152,29 +152,35 @@ def published_jobs(results_dir) -> List[str]:
     return found
 
 
+def restore_job(results_dir, study_dir, job) -> bool:
+    """Copies the published job `job` (`<cell>/seed_<s>`) of `results_dir` into `study_dir`
+    where the study directory has no summary.json for it yet; returns whether it did.  A job
+    folder with training in progress (a checkpoint or log but no summary) is left alone: its
+    own files are newer."""
+    if job not in published_jobs(results_dir, job.split(os.sep)[0]):
+        return False
+    workdir = os.path.join(study_dir, job)
+    if os.path.exists(os.path.join(workdir, workdir_lib.SUMMARY_FILE)):
+        return False
+    if os.path.isdir(os.path.join(workdir, workdir_lib.CHECKPOINT_DIR)):
+        return False
+    if os.path.abspath(workdir) == os.path.abspath(os.path.join(results_dir, job)):
+        return False
+    for name in RESULT_FILES:
+        source = os.path.join(results_dir, job, name)
+        if os.path.exists(source):
+            _copy(source, os.path.join(workdir, name))
+    return True
+
+
 def restore(results_dir, study_dir) -> List[str]:
     """Copies every published job of `results_dir` into `study_dir` where the study directory
     has no summary.json for it yet (a job the lost machine had finished, or never reached);
-    returns the jobs restored (relative names).  A job folder with training in progress
-    (a checkpoint or log but no summary) is left alone: its own files are newer."""
-    restored = []
+    returns the jobs restored (relative names).  See `restore_job`."""
     settings = os.path.join(results_dir, SETTINGS_FILE)
     if os.path.exists(settings) and not os.path.exists(os.path.join(study_dir, SETTINGS_FILE)):
         _copy(settings, os.path.join(study_dir, SETTINGS_FILE))
-    for job in published_jobs(results_dir):
-        workdir = os.path.join(study_dir, job)
-        if os.path.exists(os.path.join(workdir, workdir_lib.SUMMARY_FILE)):
-            continue
-        if os.path.isdir(os.path.join(workdir, workdir_lib.CHECKPOINT_DIR)):
-            continue
-        if os.path.abspath(workdir) == os.path.abspath(os.path.join(results_dir, job)):
-            continue
-        for name in RESULT_FILES:
-            source = os.path.join(results_dir, job, name)
-            if os.path.exists(source):
-                _copy(source, os.path.join(workdir, name))
-        restored.append(job)
-    return restored
+    return [job for job in published_jobs(results_dir) if restore_job(results_dir, study_dir, job)]
 
 
 def git_toplevel(path) -> Optional[str]:

@@ -144,6 +144,19 @@ def check_study_settings(study_dir, settings: Mapping, run_info: Mapping) -> dic
     return saved
 
 
+def _finished_elsewhere(job, study_dir, results_dir, drift) -> bool:
+    """Whether `job`, not started here, was published to `results_dir` by another driver
+    since this one started; it is then restored into `study_dir` (study.results.restore_job)."""
+    if not results_dir or job.attempt or jobs.checkpoint_step(job.workdir):
+        return False
+    relative = results_lib.job_relpath(job.cell, job.seed)
+    return (
+        results_lib.restore_job(results_dir, study_dir, relative)
+        and is_finished(job.workdir)
+        and not jobs.drift_pending(job.workdir, drift)
+    )
+
+
 def run_study(
     study_dir,
     cells=None,
@@ -319,6 +332,12 @@ def run_study(
             while queue or runner.busy():
                 while queue and runner.has_capacity():
                     job = queue.pop(0)
+                    if _finished_elsewhere(job, study_dir, results_dir, drift):
+                        # Another driver sharing the results folder finished it meanwhile.
+                        log(f"skip {job.name}: finished meanwhile, restored from {results_dir}")
+                        skipped.append(job.name)
+                        total -= 1
+                        continue
                     step = jobs.checkpoint_step(job.workdir)
                     log(
                         f"start {job.name}"
@@ -327,6 +346,8 @@ def run_study(
                     )
                     runner.submit(job)
                     reporter.add(job)
+                if not runner.busy():  # every job left in the queue was finished elsewhere
+                    continue
                 job, outcome = runner.next_done()
                 reporter.remove(job)
                 if outcome.ok:
@@ -380,7 +401,7 @@ def run_study(
         report=report,
         results=results,
         failures=failures,
-        ran=[j.name for j in todo],
+        ran=[j.name for j in todo if j.name not in skipped],
         skipped=skipped,
     )
 

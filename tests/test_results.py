@@ -180,3 +180,26 @@ def test_a_job_killed_before_its_drift_points_or_its_publication_completes_on_re
     assert out["ran"] == [] and out["skipped"] == [f"{CELL}/seed_0"]
     assert results.unpublished(workdir, results_dir) == []
     assert json.load(open(published / "summary.json")) == amended
+
+
+@pytest.mark.slow
+def test_a_job_another_driver_finished_meanwhile_is_restored_not_trained(
+    tmp_path, monkeypatch, capsys
+):
+    # Two drivers share one results folder. The second computed its queue before the first
+    # published the job (here: its start-up restore found nothing); when the job's turn comes
+    # it is taken from the results folder instead of being trained a second time.
+    results_dir = tmp_path / "results"
+    first = run.run_study(tmp_path / "first", [CELL], results_dir=results_dir, **RUN)
+    assert first["ran"] == [f"{CELL}/seed_0"]
+    monkeypatch.setattr(results, "restore", lambda *a, **k: [])
+    capsys.readouterr()
+    second = run.run_study(tmp_path / "second", [CELL], results_dir=results_dir, **RUN)
+    assert second["ran"] == [] and second["skipped"] == [f"{CELL}/seed_0"]
+    assert f"skip {CELL}/seed_0: finished meanwhile" in capsys.readouterr().out
+    workdir = tmp_path / "second" / CELL / "seed_0"
+    assert not (workdir / "checkpoints").exists()
+    assert (workdir / "policy.npz").read_bytes() == (
+        results_dir / CELL / "seed_0" / "policy.npz"
+    ).read_bytes()
+    assert [r["steps"] for r in second["results"]] == [r["steps"] for r in first["results"]]
