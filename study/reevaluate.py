@@ -15,17 +15,16 @@ its files, and the difference is printed, since its shipped evaluation is the on
 points and report were made with.
 """
 
-import fnmatch
 import os
 import shutil
 import sys
 import tempfile
-from typing import Dict, List, Optional, Sequence
+from typing import Dict, List
 
 from agents import workdir as workdir_lib
-from agents.files import replace_durably, temp_path
 from analysis.evaluate import evaluate_workdir, load_metrics
 from study import results as results_lib
+from study.run import select_cells
 
 CHECKED = {
     "p_line": 1e-3,
@@ -75,11 +74,10 @@ def differences(old: Dict, new: Dict) -> Dict[str, tuple]:
     }
 
 
-def replay(job_dir, scratch) -> str:
-    """Evaluates the policy in `job_dir` with its own evaluation's settings in a copy under
-    `scratch` (the job's folder is not touched); returns the copy's folder, whose
-    evaluation/ holds the new files."""
-    old = load_metrics(job_dir)
+def replay(job_dir, old: Dict, scratch) -> str:
+    """Evaluates the policy in `job_dir` with the settings of its evaluation `old` (its
+    metrics.json) in a copy under `scratch` (the job's folder is not touched); returns the
+    copy's folder, whose evaluation/ holds the new files."""
     settings = old.get("evaluation") or {}
     if not settings.get("deterministic", True):
         raise ValueError(
@@ -104,29 +102,28 @@ def replay(job_dir, scratch) -> str:
     return workdir
 
 
-def reevaluate(
-    study_dir, patterns: Optional[Sequence[str]] = None, write=False, log=print
-) -> List[Dict]:
-    """Replays every finished job of `study_dir` (those of the cells matching `patterns`,
-    fnmatch); returns one dict per job: job (relative), differences (beyond `CHECKED`),
-    changes (every checked reading's), written."""
+def reevaluate(study_dir, patterns=None, write=False, log=print) -> List[Dict]:
+    """Replays every finished job of `study_dir` (those of the cells matching `patterns`, a
+    comma-separated string or a list, `study.run.select_cells`: ValueError naming the valid cells for one that matches none);
+    returns one dict per job: job (relative), differences (beyond `CHECKED`), changes (every
+    checked reading's), written."""
+    cells = set(select_cells(patterns))
     done = []
     for job in results_lib.published_jobs(study_dir):
-        cell = job.split(os.sep)[0]
-        if patterns and not any(fnmatch.fnmatchcase(cell, p) for p in patterns):
+        if job.split(os.sep)[0] not in cells:
             continue
         job_dir = os.path.join(study_dir, job)
+        before = load_metrics(job_dir)
         with tempfile.TemporaryDirectory(prefix="reevaluate-") as scratch:
-            workdir = replay(job_dir, scratch)
-            before, after = load_metrics(job_dir), load_metrics(workdir)
+            workdir = replay(job_dir, before, scratch)
+            after = load_metrics(workdir)
             diff, change = differences(before, after), changes(before, after)
             written = bool(write and not diff)
             if written:
                 for name in EVALUATION_FILES:
-                    target = os.path.join(job_dir, name)
-                    tmp = temp_path(target)
-                    shutil.copyfile(os.path.join(workdir, name), tmp)
-                    replace_durably(tmp, target)
+                    results_lib.copy_atomically(
+                        os.path.join(workdir, name), os.path.join(job_dir, name)
+                    )
         if diff:
             text = ", ".join(f"{k} {a:.6g} -> {b:.6g}" for k, (a, b) in diff.items())
             log(f"{job}: differs ({text}); kept")
@@ -154,8 +151,10 @@ def main(argv=None):
     args = parser.parse_args(argv)
     if not os.path.isdir(args.study_dir):
         parser.error(f"--study_dir {args.study_dir!r} is not a folder")
-    patterns = [p for p in args.cells.split(",") if p]
-    done = reevaluate(args.study_dir, patterns, write=args.write)
+    try:
+        done = reevaluate(args.study_dir, args.cells, write=args.write)
+    except ValueError as e:
+        parser.error(f"--cells: {e}")
     if not done:
         parser.error(f"no finished job in {args.study_dir!r} matches --cells {args.cells!r}")
     kept = sum(bool(d["differences"]) for d in done)

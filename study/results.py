@@ -55,7 +55,8 @@ def job_relpath(cell, seed):
     return os.path.join(cell, f"seed_{int(seed)}")
 
 
-def _copy(source, target):
+def copy_atomically(source, target):
+    """Copies `source` to `target` (folders made), replacing it atomically and durably."""
     os.makedirs(os.path.dirname(target), exist_ok=True)
     tmp = temp_path(target)
     shutil.copyfile(source, tmp)
@@ -99,7 +100,7 @@ def publish(workdir, results_dir, names=RESULT_FILES) -> List[str]:
         source = os.path.join(workdir, name)
         if os.path.exists(source):
             target = os.path.join(target_dir, name)
-            _copy(source, target)
+            copy_atomically(source, target)
             written.append(target)
     return written
 
@@ -129,7 +130,7 @@ def publish_settings(settings_path, results_dir) -> List[str]:
     if not os.path.exists(settings_path):
         return []
     target = os.path.join(results_dir, os.path.basename(settings_path))
-    _copy(settings_path, target)
+    copy_atomically(settings_path, target)
     return [target]
 
 
@@ -169,7 +170,7 @@ def restore_job(results_dir, study_dir, job) -> bool:
     for name in RESULT_FILES:
         source = os.path.join(results_dir, job, name)
         if os.path.exists(source):
-            _copy(source, os.path.join(workdir, name))
+            copy_atomically(source, os.path.join(workdir, name))
     return True
 
 
@@ -179,7 +180,7 @@ def restore(results_dir, study_dir) -> List[str]:
     returns the jobs restored (relative names).  See `restore_job`."""
     settings = os.path.join(results_dir, SETTINGS_FILE)
     if os.path.exists(settings) and not os.path.exists(os.path.join(study_dir, SETTINGS_FILE)):
-        _copy(settings, os.path.join(study_dir, SETTINGS_FILE))
+        copy_atomically(settings, os.path.join(study_dir, SETTINGS_FILE))
     return [job for job in published_jobs(results_dir) if restore_job(results_dir, study_dir, job)]
 
 

@@ -88,3 +88,7 @@ def test_the_command_names_a_missing_folder(tmp_path, capsys):
     with pytest.raises(SystemExit):
         reevaluate.main(["--study_dir", str(tmp_path)])
     assert "no finished job" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        reevaluate.main(["--study_dir", str(tmp_path), "--cells", "baseline_pos_id9"])
+    err = capsys.readouterr().err
+    assert "match no cell" in err and "baseline_pos_id2" in err  # names the valid cells
