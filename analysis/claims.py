@@ -51,6 +51,10 @@ REPLICATES = 1000
 SEED_GRID = (3, 4, 5, 6, 8, 10, 15, 20, 30, 50, 100)
 """Seeds per cell tried when estimating how many would decide an undecided claim."""
 
+SAME_MOVEMENT_S = 1e-9
+"""A per-rollout movement-time SD (s) below this is read as no spread measured: the rollouts
+were one movement repeated; movement times are multiples of the 0.01 s control step."""
+
 BINARY = ("u_triphasic", "tri_S", "tri_B", "tri_E", "v_bell_valid")
 CONTINUOUS = (
     "p_line",
@@ -100,6 +104,11 @@ def _metric_values(metrics: Mapping) -> Dict[str, float]:
         return value
 
     out = {k: num(k) for k in CONTINUOUS if k in metrics}
+    if out.get("movement_time_std", math.inf) < SAME_MOVEMENT_S:
+        # Every kept rollout was the same movement (deterministic actions, no execution
+        # noise, one start and target): no spread was measured, and a float-rounding residue
+        # (~1e-16 s) must not decide a comparison of spreads.
+        out["movement_time_std"] = float("nan")
     out["u_triphasic"] = num("u_triphasic")
     v_bell = num("v_bell")
     out["v_bell_valid"] = float(math.isfinite(v_bell)) if "v_bell" in metrics else float("nan")
@@ -489,7 +498,7 @@ def _t2(view):
     holds = ~pos["S"] & ~pos["B"] & ~pos["E"] & vel["E"] & acc["E"]
     holds &= (acc["S"].astype(int) + acc["B"] + acc["E"]) >= 2
     text = "; ".join(
-        f"{q}: " + ", ".join(p for p in PAIR_KEY if v[p][0]) or f"{q}: none"
+        f"{q}: " + (", ".join(p for p in PAIR_KEY if v[p][0]) or "none")
         for q, v in (("pos", pos), ("pos_vel", vel), ("pos_vel_acc", acc))
     )
     return holds, "triphasic pairs (most seeds) - " + text
@@ -536,7 +545,11 @@ def _f3(view):
     for q in REQUIREMENTS:
         ids = view.ids("movement_time_std", "optimality_principles", q)
         if len(ids) < 2:
-            raise NotRun(f"per-rollout movement-time spread of optimality_principles {q}")
+            raise NotRun(
+                f"per-rollout movement-time spread of optimality_principles {q} at >= 2 IDs "
+                f"(has {len(ids)}; none where every rollout is the same movement, as with "
+                "deterministic actions and no execution noise)"
+            )
         values[q] = np.mean(
             np.stack([view.v("movement_time_std", "optimality_principles", q, i) for i in ids]),
             axis=0,

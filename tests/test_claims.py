@@ -286,3 +286,39 @@ def test_a_claim_about_every_id_needs_the_majority_of_ids():
     assert behind.status == "fails" and "only 3 of 4 IDs" in behind.evidence
     ahead = _verdict("V2", at_ids([3, 4, 5], [0.95, 0.96, 0.94], [0.80, 0.81, 0.79]))
     assert ahead.status == "holds"
+
+
+def test_movement_time_spread_of_repeated_identical_rollouts_decides_nothing():
+    # Deterministic rollouts of a noiseless model are one movement repeated: their MT SD is a
+    # float-rounding residue (1e-16 s), ordered by chance; F3 must not be judged on it.
+    def study(sd_by_req):
+        return claims.from_results(
+            [
+                _agent(f"optimality_principles_{q}_id{i}", s, movement_time_std=sd * (1 + 0.1 * s))
+                for q, sd in sd_by_req.items()
+                for i in (2, 3)
+                for s in range(3)
+            ]
+        )
+
+    residue = _verdict("F3", study(dict(pos=5.5e-17, pos_vel=1.1e-16, pos_vel_acc=2.2e-16)))
+    assert residue.status == "not run" and "same movement" in residue.evidence
+    measured = study(dict(pos=0.01, pos_vel=0.03, pos_vel_acc=0.06))
+    assert _verdict("F3", measured).status == "holds"
+    reversed_ = study(dict(pos=0.06, pos_vel=0.03, pos_vel_acc=0.01))
+    assert _verdict("F3", reversed_).status == "fails"
+
+
+def test_t2_names_the_requirements_without_a_triphasic_pair():
+    def pairs(s, b, e):
+        return dict(S=s, B=b, E=e)
+
+    samples = claims.from_results(
+        [
+            _agent("hybrid_pos_id5", 0, u_triphasic_per_pair=pairs(False, False, False)),
+            _agent("hybrid_pos_vel_id5", 0, u_triphasic_per_pair=pairs(False, False, True)),
+            _agent("hybrid_pos_vel_acc_id5", 0, u_triphasic_per_pair=pairs(True, False, True)),
+        ]
+    )
+    verdict = _verdict("T2", samples)
+    assert "pos: none; pos_vel: E; pos_vel_acc: S, E" in verdict.evidence
